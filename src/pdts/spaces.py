@@ -34,6 +34,13 @@ class TaskSpace(ABC):
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Draw `n` tasks i.i.d. from the prior; returns an `n x d` float64 array."""
 
+    def sample_pool(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """A candidate pool of (up to) `n` tasks for a model-based sampler to score.
+
+        Defaults to `n` i.i.d. prior draws; finite spaces return distinct rows instead.
+        """
+        return self.sample(n, rng)
+
     @abstractmethod
     def contains(self, tasks: np.ndarray) -> np.ndarray:
         """Boolean mask of shape `n`: which rows of the `n x d` array lie in the space."""
@@ -149,8 +156,8 @@ class Box(TaskSpace):
 class FiniteSpace(TaskSpace):
     """A fixed table of tasks (rows of features) with a uniform prior over rows.
 
-    Candidate pools are drawn with replacement, so a pool may be larger than the table; the
-    diversity selector then treats duplicates as distance 0 from each other.
+    `sample` draws rows with replacement (the i.i.d. prior); `sample_pool` returns distinct rows,
+    so a model-based sampler's pool holds at most `m` candidates.
 
     Args:
         tasks: an `m x d` array, one row of identifiers per task.
@@ -177,6 +184,13 @@ class FiniteSpace(TaskSpace):
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         n = check_positive_int(n, "n")
         return self.table[rng.integers(0, self.table.shape[0], size=n)].copy()
+
+    def sample_pool(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """`min(n, m)` distinct rows in random order: duplicates would let top-k pick one task
+        several times."""
+        n = check_positive_int(n, "n")
+        rows = rng.permutation(self.table.shape[0])[:n]
+        return self.table[rows].copy()
 
     def contains(self, tasks: np.ndarray) -> np.ndarray:
         # a row belongs if it equals some row of the table (exact match on features)

@@ -1,0 +1,89 @@
+"""Model-free baselines: ERM (uniform), DRM (CVaR over a doubled batch), GDRM (softmax weights)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pdts.errors import InputDataError
+from pdts.samplers.base import TaskSampler
+from pdts.seeding import SeedLike
+from pdts.spaces import TaskSpace
+
+
+class ERM(TaskSampler):
+    """Empirical risk minimisation: `B` tasks i.i.d. from the prior, weight 1 each.
+
+    `update` accepts any batch and returns ones.
+    """
+
+    name = "erm"
+
+    def _propose(self) -> np.ndarray:
+        return self.space.sample(self.batch_size, self._rng)
+
+    def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
+        return np.ones(tasks.shape[0])
+
+
+class DRM(TaskSampler):
+    """Distributionally robust (CVaR_alpha) training: evaluate `B / (1 - alpha)` uniform tasks and
+    train on the worst `B` only.
+
+    It asks for `ceil(B / (1 - alpha))` evaluations per iteration (2B at the default alpha = 0.5).
+    `update` on a batch of any size `n` keeps the worst `round(n * B / evaluations_per_sample)`
+    tasks (at least one): exactly `B` for a full batch; ties go to the earlier task.
+    """
+
+    name = "drm"
+
+    def __init__(
+        self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None, alpha: float = 0.5
+    ) -> None:
+        super().__init__(space, batch_size, seed=seed)
+        if not isinstance(alpha, (int, float)) or not 0.0 <= alpha < 1.0:
+            raise InputDataError(f"`alpha` must be in [0, 1); got {alpha!r}")
+        self.alpha = float(alpha)
+
+    @property
+    def evaluations_per_sample(self) -> int:
+        return math.ceil(self.batch_size / (1.0 - self.alpha) - 1e-9)
+
+    def _propose(self) -> np.ndarray:
+        return self.space.sample(self.evaluations_per_sample, self._rng)
+
+    def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
+        n = tasks.shape[0]
+        keep = max(1, min(n, round(n * self.batch_size / self.evaluations_per_sample)))
+        worst = np.argsort(-risks, kind="stable")[:keep]
+        weights = np.zeros(n)
+        weights[worst] = 1.0
+        return weights
+
+
+class GDRM(TaskSampler):
+    """Group-DRO-style reweighting: `B` uniform tasks, weights `n * softmax(eta * risk)`.
+
+    The weights average 1, so `eta = 0` is ERM. Computed per batch, for any batch size. The
+    authors use eta = 0.001 (sinusoid, Meta-RL) and 0.01 (DR, there with the wrong sign).
+    """
+
+    name = "gdrm"
+
+    def __init__(
+        self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None, eta: float = 1.0
+    ) -> None:
+        super().__init__(space, batch_size, seed=seed)
+        if not isinstance(eta, (int, float)) or not math.isfinite(eta):
+            raise InputDataError(f"`eta` must be a finite number; got {eta!r}")
+        self.eta = float(eta)
+
+    def _propose(self) -> np.ndarray:
+        return self.space.sample(self.batch_size, self._rng)
+
+    def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
+        logits = self.eta * risks
+        logits = logits - logits.max()  # stable softmax
+        weights = np.exp(logits)
+        return tasks.shape[0] * weights / weights.sum()

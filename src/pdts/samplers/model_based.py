@@ -1,0 +1,218 @@
+"""Samplers that score a candidate pool with the risk learner: MPTS, PDTS and the ablations.
+
+All of them are one `ModelBasedSampler` with a different acquisition and selector:
+
+==========  =====================  ==========================  =============
+name        acquisition            selector                    default pool
+==========  =====================  ==========================  =============
+mpts        UCB over 20 z draws    top-B                       2 B
+pdts        one posterior draw     diversity greedy            64 B
+mpts+p      one posterior draw     top-B                       64 B
+mpts+d      UCB over 20 z draws    diversity greedy            64 B
+==========  =====================  ==========================  =============
+
+Per iteration: draw `pool_size` candidates from the prior, score them, select `B`. `update` trains
+the risk learner on whatever batch it is given (any size, any tasks in the space: the learner
+conditions its next posterior on exactly that batch) and returns weights of 1.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from pdts.acquisition import Acquisition, PosteriorSampling, UpperConfidenceBound
+from pdts.errors import InputDataError, check_choice, check_positive_int
+from pdts.metrics import pearson
+from pdts.risk_learner import RiskLearner, RiskLearnerConfig
+from pdts.samplers.base import TaskSampler
+from pdts.seeding import SeedLike, torch_generator
+from pdts.selection import Diverse, TopK
+from pdts.spaces import TaskSpace
+
+Selector = Callable[[np.ndarray, np.ndarray, np.ndarray, int], np.ndarray]
+
+
+class ModelBasedSampler(TaskSampler):
+    """Pool -> risk-learner posterior -> acquisition -> subset selection.
+
+    Args:
+        space, batch_size, seed: as for every sampler.
+        acquisition: scores candidates from the risk learner.
+        selector: picks `B` indices from the scored pool, called as
+            `selector(pool, unit_pool, scores, B)`.
+        pool_ratio: candidate pool size as a multiple of `B` (ignored if `pool_size` is given).
+        pool_size: candidate pool size `B_hat`; must be >= `batch_size`.
+        model_inputs: feed the risk learner "unit"-cube coordinates or "raw" identifiers.
+        risk_learner: a `RiskLearnerConfig` or a dict of its fields.
+        warmup_updates: sample uniformly until `update` has been called this many times (the
+            risk learner still trains during warm-up).
+        random_fraction: replace this fraction of each batch by random pool members that the
+            selector did not pick, then shuffle (the authors' MPTS mixture; 0 disables it).
+        track_pearson: before fitting on a batch, record in `stats["pearson"]` the correlation of
+            the posterior-mean prediction with the realised risks.
+    """
+
+    name = "model_based"
+
+    def __init__(
+        self,
+        space: TaskSpace,
+        batch_size: int,
+        *,
+        seed: SeedLike = None,
+        acquisition: Acquisition,
+        selector: Selector,
+        pool_ratio: float = 64.0,
+        pool_size: int | None = None,
+        model_inputs: str = "unit",
+        risk_learner: RiskLearnerConfig | dict[str, Any] | None = None,
+        warmup_updates: int = 0,
+        random_fraction: float = 0.0,
+        track_pearson: bool = True,
+    ) -> None:
+        super().__init__(space, batch_size, seed=seed)
+        if pool_size is None:
+            if not isinstance(pool_ratio, (int, float)) or not pool_ratio >= 1:
+                raise InputDataError(f"`pool_ratio` must be a number >= 1; got {pool_ratio!r}")
+            pool_size = int(round(pool_ratio * self.batch_size))
+        self.pool_size = check_positive_int(pool_size, "pool_size")
+        if self.batch_size > self.pool_size:
+            raise InputDataError(
+                f"`batch_size` must be <= pool_size; got {self.batch_size} > {self.pool_size}"
+            )
+        self.model_inputs = check_choice(model_inputs, "model_inputs", ("unit", "raw"))
+        self.warmup_updates = check_positive_int(warmup_updates, "warmup_updates", minimum=0)
+        if not isinstance(random_fraction, (int, float)) or not 0 <= random_fraction <= 1:
+            raise InputDataError(f"`random_fraction` must be in [0, 1]; got {random_fraction!r}")
+        self.random_fraction = float(random_fraction)
+        if risk_learner is None:
+            risk_learner = RiskLearnerConfig()
+        elif isinstance(risk_learner, dict):
+            risk_learner = RiskLearnerConfig.from_settings(risk_learner)
+        elif not isinstance(risk_learner, RiskLearnerConfig):
+            raise InputDataError(
+                "`risk_learner` must be a RiskLearnerConfig or a dict of its fields; got "
+                f"{type(risk_learner).__name__}"
+            )
+        self.acquisition, self.selector = acquisition, selector
+        self.track_pearson = bool(track_pearson)
+        self.model = RiskLearner(space.dim, risk_learner, torch_generator(self._streams[1]))
+        self._zgen = torch_generator(self._streams[2])
+
+    def _model_x(self, tasks: np.ndarray) -> np.ndarray:
+        return self.space.to_unit(tasks) if self.model_inputs == "unit" else tasks
+
+    def _propose(self) -> np.ndarray:
+        if self.num_updates < self.warmup_updates:
+            return self.space.sample(self.batch_size, self._rng)
+        pool = self.space.sample_pool(self.pool_size, self._rng)
+        if pool.shape[0] < self.batch_size:
+            raise InputDataError(
+                f"`batch_size` must be <= the candidate pool the space can supply; got "
+                f"{self.batch_size} > {pool.shape[0]}"
+            )
+        unit_pool = self.space.to_unit(pool)
+        model_x = unit_pool if self.model_inputs == "unit" else pool
+        scores = self.acquisition(self.model, model_x, self._zgen)
+        n_model = self.batch_size - math.floor(self.batch_size * self.random_fraction + 1e-9)
+        picked = np.asarray(self.selector(pool, unit_pool, scores, n_model), dtype=np.int64)
+        if n_model < self.batch_size:
+            # pool members are i.i.d. from the prior, so the first unpicked ones are a random draw
+            rest = np.setdiff1d(np.arange(pool.shape[0]), picked, assume_unique=True)
+            picked = np.concatenate([picked, rest[: self.batch_size - n_model]])
+            picked = self._rng.permutation(picked)
+        return pool[picked]
+
+    def predict(self, tasks: Any, num_samples: int = 20) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and std of the predicted risk of `n x d` tasks (on the label scale the
+        learner is trained on, i.e. z-scored if `label_norm="zscore"`)."""
+        tasks = self.space.check(tasks, "tasks")
+        draws = self.model.sample_risks(self._model_x(tasks), num_samples, self._zgen)
+        return draws.mean(0).double().numpy(), draws.std(0).double().numpy()
+
+    def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
+        model_x = self._model_x(tasks)
+        if self.track_pearson and tasks.shape[0] >= 2 and self.num_updates > 0:
+            predicted = self.model.sample_risks(model_x, 20, self._zgen).mean(0).double().numpy()
+            self.stats["pearson"] = pearson(predicted, risks)
+        self.stats.update(self.model.fit(model_x, risks, self._zgen))
+        return np.ones(tasks.shape[0])
+
+    def state_dict(self) -> dict[str, Any]:
+        state = super().state_dict()
+        state["risk_learner"] = self.model.state_dict()
+        state["zgen"] = self._zgen.get_state()
+        state["pool_size"] = self.pool_size
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("pool_size") != self.pool_size:
+            raise InputDataError(
+                f"`state['pool_size']` must equal this sampler's pool_size {self.pool_size}; got "
+                f"{state.get('pool_size')!r}"
+            )
+        super().load_state_dict(state)
+        self.model.load_state_dict(state["risk_learner"])
+        self._zgen.set_state(state["zgen"])
+
+
+class MPTS(ModelBasedSampler):
+    """Model Predictive Task Sampling: UCB `gamma0*mean + gamma1*std` over `num_samples` draws,
+    top-B of a pool of `pool_ratio * B` (Wang et al. 2025). Defaults: the sinusoid settings."""
+
+    name = "mpts"
+
+    def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None,
+                 gamma0: float = 1.0, gamma1: float = 3.0, num_samples: int = 20,
+                 pool_ratio: float = 2.0, **options: Any) -> None:
+        super().__init__(space, batch_size, seed=seed, pool_ratio=pool_ratio,
+                         acquisition=UpperConfidenceBound(gamma0, gamma1, num_samples),
+                         selector=TopK(), **options)
+
+
+class PDTS(ModelBasedSampler):
+    """Posterior and Diversity Synergized Task Sampling: one joint posterior draw scores a pool of
+    `pool_ratio * B` candidates; the batch is the diversity-regularised greedy subset.
+
+    Defaults: pool 64 B, the authors' sinusoid selection (sum of distances / (B(B-1)), scores
+    halved, gamma = 1) with distances on the unit cube so gamma means the same in any space.
+    """
+
+    name = "pdts"
+
+    def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None,
+                 gamma: float = 1.0, objective: str = "sum", distance_coords: str = "unit",
+                 pool_ratio: float = 64.0, **options: Any) -> None:
+        super().__init__(space, batch_size, seed=seed, pool_ratio=pool_ratio,
+                         acquisition=PosteriorSampling(),
+                         selector=Diverse(gamma, objective=objective, coords=distance_coords),
+                         **options)
+
+
+class MPTSPlusP(ModelBasedSampler):
+    """Ablation MPTS+P: MPTS with UCB replaced by posterior sampling (no diversity)."""
+
+    name = "mpts+p"
+
+    def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None,
+                 pool_ratio: float = 64.0, **options: Any) -> None:
+        super().__init__(space, batch_size, seed=seed, pool_ratio=pool_ratio,
+                         acquisition=PosteriorSampling(), selector=TopK(), **options)
+
+
+class MPTSPlusD(ModelBasedSampler):
+    """Ablation MPTS+D: MPTS's UCB with PDTS's diversity-regularised selection."""
+
+    name = "mpts+d"
+
+    def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None,
+                 gamma0: float = 1.0, gamma1: float = 3.0, num_samples: int = 20,
+                 gamma: float = 1.0, objective: str = "sum", distance_coords: str = "unit",
+                 pool_ratio: float = 64.0, **options: Any) -> None:
+        super().__init__(space, batch_size, seed=seed, pool_ratio=pool_ratio,
+                         acquisition=UpperConfidenceBound(gamma0, gamma1, num_samples),
+                         selector=Diverse(gamma, objective=objective, coords=distance_coords),
+                         **options)

@@ -1,0 +1,70 @@
+"""Build samplers by name: `make_sampler("pdts", space, batch_size=16, seed=0, gamma=2.0)`."""
+
+from __future__ import annotations
+
+import inspect
+from typing import Any
+
+from pdts.errors import UnknownNameError
+from pdts.risk_learner import RiskLearnerConfig
+from pdts.samplers.base import TaskSampler
+from pdts.samplers.baselines import DRM, ERM, GDRM
+from pdts.samplers.model_based import MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP
+from pdts.seeding import SeedLike
+from pdts.spaces import TaskSpace
+
+SAMPLERS: dict[str, type[TaskSampler]] = {
+    cls.name: cls for cls in (ERM, DRM, GDRM, MPTS, PDTS, MPTSPlusP, MPTSPlusD)
+}
+
+
+def available_samplers() -> list[str]:
+    """Names accepted by `make_sampler`."""
+    return list(SAMPLERS)
+
+
+def sampler_settings(name: str) -> dict[str, Any]:
+    """The settings `name` accepts, with their defaults."""
+    cls = _lookup(name)
+    settings: dict[str, Any] = {}
+    for klass in cls.__mro__:
+        if klass is object or not issubclass(klass, TaskSampler):
+            continue
+        for param in inspect.signature(klass.__init__).parameters.values():
+            if param.kind is param.KEYWORD_ONLY and param.name not in ("seed",):
+                settings.setdefault(param.name, param.default)
+        if "options" not in inspect.signature(klass.__init__).parameters:
+            break
+    for fixed in ("acquisition", "selector"):
+        settings.pop(fixed, None)
+    return settings
+
+
+def make_sampler(
+    name: str, space: TaskSpace, *, batch_size: int, seed: SeedLike = None, **settings: Any
+) -> TaskSampler:
+    """Build the sampler registered as `name`; `settings` override its defaults.
+
+    Raises:
+        UnknownNameError: for an unknown sampler name or setting (the message lists valid ones).
+    """
+    cls = _lookup(name)
+    known = sampler_settings(name)
+    unknown = sorted(set(settings) - set(known))
+    if unknown:
+        raise UnknownNameError(
+            f"settings for sampler {name!r} must be among {sorted(known)}; got unknown {unknown}"
+        )
+    return cls(space, batch_size, seed=seed, **settings)
+
+
+def _lookup(name: str) -> type[TaskSampler]:
+    if name not in SAMPLERS:
+        raise UnknownNameError(
+            f"`name` must be one of {available_samplers()}; got {name!r}"
+        )
+    return SAMPLERS[name]
+
+
+__all__ = ["SAMPLERS", "available_samplers", "make_sampler", "sampler_settings",
+           "ModelBasedSampler", "RiskLearnerConfig"]

@@ -1,0 +1,204 @@
+"""Subset selection: pick `k` of `n` scored candidates.
+
+`top_k` is MPTS's rule. `select_diverse` is PDTS's diversity-regularised greedy (Borodin et al.,
+"Max-sum diversification", 2012/2017), in the variants the authors' code uses:
+
+- ``objective="sum"`` (sinusoid, notes Sec. 3.1): each round adds
+  ``argmax_u  score_scale * a(u) + gamma * sum_{j in S} ||u - j|| / (k (k - 1))``.
+  With ``score_scale=0.5`` (the default, the authors' halving) this is Borodin's greedy for
+  ``F(S) = sum_{u in S} a(u) + lam * sum_{pairs {i,j} in S} ||i - j||``, ``lam = gamma/(k(k-1))``,
+  which is a 2-approximation for any metric: ``F(greedy) >= F(OPT) / 2`` when scores are
+  non-negative. Since ``|S| = k`` is fixed, adding a constant to all scores changes neither the
+  greedy nor the optimum, so the bound holds for ``F`` with scores shifted to ``a - min(a)``.
+- ``objective="min"`` (DR, notes Sec. 3.2): the distance term is ``gamma * min_{j in S} ||u - j||``
+  (0 while S is empty; no ``1/(k(k-1))`` factor). With equal scores this is farthest-point
+  traversal, a 2-approximation of max-min dispersion; with scores it is a heuristic.
+- ``objective="sum_squared"`` (the paper's Eq. 5): like "sum" with squared distances. Squared
+  Euclidean distance is not a metric, so no approximation bound is claimed.
+
+Running per-candidate sums/minima make every round O(n d): O(k n d) time, O(n d) memory.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+
+from pdts.errors import InputDataError, as_float_array, check_choice, check_nonnegative
+from pdts.errors import check_positive_int
+
+OBJECTIVES = ("sum", "min", "sum_squared")
+
+
+def _check_inputs(points: Any, scores: Any, k: Any) -> tuple[np.ndarray, np.ndarray, int]:
+    points = as_float_array(points, "points")
+    if points.ndim == 1:
+        points = points[:, None]
+    if points.ndim != 2:
+        raise InputDataError(f"`points` must have shape (n, d); got shape {points.shape}")
+    scores = as_float_array(scores, "scores", ndim=1)
+    if scores.shape[0] != points.shape[0]:
+        raise InputDataError(
+            f"`scores` must have one entry per point ({points.shape[0]}); got {scores.shape[0]}"
+        )
+    k = check_positive_int(k, "k")
+    if k > points.shape[0]:
+        raise InputDataError(
+            f"`k` must be <= the number of points; got {k} > {points.shape[0]}"
+        )
+    return points, scores, k
+
+
+def top_k(scores: Any, k: int) -> np.ndarray:
+    """Indices of the `k` largest scores, best first; ties go to the lower index."""
+    scores = as_float_array(scores, "scores", ndim=1)
+    k = check_positive_int(k, "k")
+    if k > scores.shape[0]:
+        raise InputDataError(f"`k` must be <= len(scores); got {k} > {scores.shape[0]}")
+    return np.argsort(-scores, kind="stable")[:k]
+
+
+def select_diverse(
+    points: Any,
+    scores: Any,
+    k: int,
+    gamma: float,
+    *,
+    objective: str = "sum",
+    score_scale: float = 0.5,
+    pair_normalise: bool = True,
+) -> np.ndarray:
+    """Greedy diversity-regularised selection of `k` of `n` candidates.
+
+    Args:
+        points: `n x d` candidate coordinates in which distances are measured (pass unit-cube
+            coordinates for scale-free distances, raw identifiers to match the sinusoid code).
+        scores: `n` acquisition values, higher is better.
+        k: subset size.
+        gamma: diversity weight; 0 gives exactly `top_k(scores, k)`.
+        objective: "sum", "min" or "sum_squared" (see the module docstring).
+        score_scale: factor on the scores in each greedy step (0.5 in the authors' code and in
+            Borodin's algorithm).
+        pair_normalise: divide the "sum"/"sum_squared" term by `k (k - 1)` like the authors'
+            sinusoid code (ignored for "min").
+
+    Returns:
+        `k` distinct indices into `points`, in the order they were picked.
+    """
+    points, scores, k = _check_inputs(points, scores, k)
+    gamma = check_nonnegative(gamma, "gamma")
+    check_choice(objective, "objective", OBJECTIVES)
+    n = points.shape[0]
+    weight = gamma
+    if objective != "min" and pair_normalise and k > 1:
+        weight = gamma / (k * (k - 1))
+    base = score_scale * scores
+    # running distance term per candidate: sum (or min) over the chosen set
+    diversity = np.zeros(n) if objective != "min" else np.full(n, np.inf)
+    chosen = np.empty(k, dtype=np.int64)
+    taken = np.zeros(n, dtype=bool)
+    for t in range(k):
+        value = base.copy() if t == 0 else base + weight * diversity
+        value[taken] = -np.inf
+        pick = int(np.argmax(value))
+        chosen[t], taken[pick] = pick, True
+        if t + 1 < k:
+            diff = points - points[pick]
+            sq = np.einsum("nd,nd->n", diff, diff)
+            if objective == "sum":
+                diversity += np.sqrt(sq)
+            elif objective == "sum_squared":
+                diversity += sq
+            else:
+                np.minimum(diversity, np.sqrt(sq), out=diversity)
+    return chosen
+
+
+def subset_objective(
+    points: Any, scores: Any, subset: Any, gamma: float, *, objective: str = "sum",
+    pair_normalise: bool = True, k: int | None = None,
+) -> float:
+    """The set function the greedy approximates, for a given subset.
+
+    "sum"/"sum_squared": ``sum_{u in S} a(u) + lam * sum_{pairs} d(i, j)`` with
+    ``lam = gamma / (k (k - 1))`` when `pair_normalise`; "min": ``sum a(u) + gamma * min_pair d``.
+    """
+    points = as_float_array(points, "points")
+    if points.ndim == 1:
+        points = points[:, None]
+    scores = as_float_array(scores, "scores", ndim=1)
+    idx = np.asarray(subset, dtype=np.int64)
+    k = len(idx) if k is None else k
+    sub = points[idx]
+    dist = np.sqrt(((sub[:, None, :] - sub[None, :, :]) ** 2).sum(-1))
+    iu = np.triu_indices(len(idx), 1)
+    pair = dist[iu]
+    total = float(scores[idx].sum())
+    if objective == "min":
+        return total + gamma * (float(pair.min()) if pair.size else 0.0)
+    weight = gamma / (k * (k - 1)) if pair_normalise and k > 1 else gamma
+    values = pair**2 if objective == "sum_squared" else pair
+    return total + weight * float(values.sum())
+
+
+def select_exhaustive(
+    points: Any, scores: Any, k: int, gamma: float, *, objective: str = "sum",
+    pair_normalise: bool = True, max_subsets: int = 2_000_000,
+) -> np.ndarray:
+    """The exact maximiser of `subset_objective` by enumeration, for tiny instances (tests)."""
+    points, scores, k = _check_inputs(points, scores, k)
+    check_choice(objective, "objective", OBJECTIVES)
+    n = points.shape[0]
+    count = 1
+    for i in range(k):
+        count = count * (n - i) // (i + 1)
+    if count > max_subsets:
+        raise InputDataError(
+            f"`max_subsets` must cover all C({n}, {k}) = {count} subsets; got {max_subsets}"
+        )
+    best, best_value = None, -np.inf
+    for subset in combinations(range(n), k):
+        value = subset_objective(points, scores, subset, gamma, objective=objective,
+                                 pair_normalise=pair_normalise)
+        if value > best_value:
+            best, best_value = subset, value
+    return np.asarray(best, dtype=np.int64)
+
+
+class TopK:
+    """Selector: the `k` best scores (MPTS)."""
+
+    def __call__(self, pool: np.ndarray, unit_pool: np.ndarray, scores: np.ndarray, k: int):
+        return top_k(scores, k)
+
+    def __repr__(self) -> str:
+        return "TopK()"
+
+
+class Diverse:
+    """Selector: `select_diverse` with fixed settings (PDTS).
+
+    Args:
+        gamma: diversity weight.
+        objective: "sum", "min" or "sum_squared".
+        coords: measure distances on "unit"-cube coordinates (scale-free) or "raw" identifiers.
+        score_scale, pair_normalise: as in `select_diverse`.
+    """
+
+    def __init__(self, gamma: float = 1.0, *, objective: str = "sum", coords: str = "unit",
+                 score_scale: float = 0.5, pair_normalise: bool = True) -> None:
+        self.gamma = check_nonnegative(gamma, "gamma")
+        self.objective = check_choice(objective, "objective", OBJECTIVES)
+        self.coords = check_choice(coords, "coords", ("unit", "raw"))
+        self.score_scale, self.pair_normalise = float(score_scale), bool(pair_normalise)
+
+    def __call__(self, pool: np.ndarray, unit_pool: np.ndarray, scores: np.ndarray, k: int):
+        points = unit_pool if self.coords == "unit" else pool
+        return select_diverse(points, scores, k, self.gamma, objective=self.objective,
+                              score_scale=self.score_scale, pair_normalise=self.pair_normalise)
+
+    def __repr__(self) -> str:
+        return (f"Diverse(gamma={self.gamma}, objective={self.objective!r}, "
+                f"coords={self.coords!r})")
