@@ -99,6 +99,14 @@ class TaskSampler(ABC):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a `state_dict()` taken from a sampler built with the same settings."""
+        self._validate_state(state)
+        self._rng.bit_generator.state = state["rng"]
+        self.num_evaluations = int(state["num_evaluations"])
+        self.num_updates = int(state["num_updates"])
+        self.stats = dict(state["stats"])
+
+    def _validate_state(self, state: dict[str, Any]) -> None:
+        """Raise before anything is restored, so a rejected state leaves the sampler intact."""
         if state.get("sampler") != self.name:
             raise InputDataError(
                 f"`state['sampler']` must be {self.name!r} for this sampler; got "
@@ -109,10 +117,6 @@ class TaskSampler(ABC):
                 f"`state['batch_size']` must equal this sampler's batch_size {self.batch_size}; "
                 f"got {state.get('batch_size')!r}"
             )
-        self._rng.bit_generator.state = state["rng"]
-        self.num_evaluations = int(state["num_evaluations"])
-        self.num_updates = int(state["num_updates"])
-        self.stats = dict(state["stats"])
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(space={self.space!r}, batch_size={self.batch_size})"

@@ -148,12 +148,15 @@ class ModelBasedSampler(TaskSampler):
         state["pool_size"] = self.pool_size
         return state
 
-    def load_state_dict(self, state: dict[str, Any]) -> None:
+    def _validate_state(self, state: dict[str, Any]) -> None:
+        super()._validate_state(state)
         if state.get("pool_size") != self.pool_size:
             raise InputDataError(
                 f"`state['pool_size']` must equal this sampler's pool_size {self.pool_size}; got "
                 f"{state.get('pool_size')!r}"
             )
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
         super().load_state_dict(state)
         self.model.load_state_dict(state["risk_learner"])
         self._zgen.set_state(state["zgen"])

@@ -1,0 +1,125 @@
+import numpy as np
+import pytest
+
+import pdts
+from pdts.selection import select_exhaustive, subset_objective
+from pdts.testing import reference_select_diverse
+
+OBJECTIVES = ["sum", "min", "sum_squared"]
+
+
+def _instance(seed, n=40, d=2):
+    rng = np.random.default_rng(seed)
+    return rng.random((n, d)), rng.normal(size=n)
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+def test_gamma_zero_is_top_k(objective):
+    points, scores = _instance(0, n=100)
+    picked = pdts.select_diverse(points, scores, 10, 0.0, objective=objective)
+    assert np.array_equal(picked, pdts.top_k(scores, 10))
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES)
+@pytest.mark.parametrize("gamma", [0.3, 2.0, 50.0])
+@pytest.mark.parametrize("seed", range(5))
+def test_vectorised_matches_loop(objective, gamma, seed):
+    points, scores = _instance(seed, n=60, d=3)
+    fast = pdts.select_diverse(points, scores, 8, gamma, objective=objective)
+    slow = reference_select_diverse(points, scores, 8, gamma, objective=objective)
+    assert np.array_equal(fast, slow)
+
+
+def test_picks_are_unique_and_large_gamma_spreads_out():
+    rng = np.random.default_rng(1)
+    points = rng.random((500, 2))
+    scores = -np.linalg.norm(points - 0.5, axis=1)  # peak in the centre
+    greedy = pdts.select_diverse(points, scores, 16, 1e4, objective="min")
+    topk = pdts.top_k(scores, 16)
+    assert len(set(greedy.tolist())) == 16
+
+    def spread(idx):
+        sub = points[idx]
+        return np.linalg.norm(sub[:, None] - sub[None], axis=-1)[np.triu_indices(16, 1)].min()
+
+    assert spread(greedy) > 5 * spread(topk)
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_sum_greedy_is_within_borodin_bound(seed):
+    # Borodin's greedy (scores halved) is a 2-approximation of sum(a) + lam * sum_pairs(d)
+    # for metric d and non-negative scores; shifting scores by a constant is free at fixed k.
+    rng = np.random.default_rng(seed)
+    points, scores = rng.random((11, 2)), rng.random(11) * 3
+    k, gamma = 4, float(rng.choice([1.0, 10.0, 100.0]))
+    greedy = pdts.select_diverse(points, scores, k, gamma, objective="sum")
+    best = select_exhaustive(points, scores, k, gamma, objective="sum")
+    f_greedy = subset_objective(points, scores, greedy, gamma, objective="sum")
+    f_best = subset_objective(points, scores, best, gamma, objective="sum")
+    assert f_best >= f_greedy - 1e-12
+    assert f_greedy >= 0.5 * f_best
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_min_greedy_with_equal_scores_is_a_2_approximate_dispersion(seed):
+    rng = np.random.default_rng(100 + seed)
+    points, scores = rng.random((12, 2)), np.zeros(12)
+    greedy = pdts.select_diverse(points, scores, 4, 1.0, objective="min")
+    best = select_exhaustive(points, scores, 4, 1.0, objective="min")
+    f_greedy = subset_objective(points, scores, greedy, 1.0, objective="min")
+    f_best = subset_objective(points, scores, best, 1.0, objective="min")
+    assert f_best >= f_greedy - 1e-12 and f_greedy >= 0.5 * f_best
+
+
+def test_exhaustive_finds_the_optimum_the_greedy_may_miss():
+    # the greedy is an approximation: across random instances it must sometimes be strictly
+    # worse than the exhaustive optimum, otherwise the brute-force check proves nothing
+    gaps = []
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        points, scores = rng.random((10, 2)), rng.random(10)
+        g = pdts.select_diverse(points, scores, 4, 20.0)
+        b = select_exhaustive(points, scores, 4, 20.0)
+        gaps.append(subset_objective(points, scores, b, 20.0)
+                    - subset_objective(points, scores, g, 20.0))
+    assert max(gaps) > 1e-9 and min(gaps) >= -1e-12
+
+
+def test_proposition_2_topk_concentrates_diversity_keeps_coverage():
+    """Paper Prop. 2: with a unimodal score, the probability that all top-B picks fall in an
+    eps-neighbourhood of the maximiser grows with the pool size and tends to 1. Diversity
+    selection keeps covering the space at the same pool sizes."""
+    rng = np.random.default_rng(0)
+    b, eps, trials = 8, 0.1, 200
+    peak = np.array([0.3, 0.7])
+
+    def f(x):
+        return -np.linalg.norm(x - peak, axis=-1)
+
+    concentration, coverage_topk, coverage_div = [], [], []
+    for ratio in (2, 8, 32, 128):
+        inside, spread_t, spread_d = 0, [], []
+        for _ in range(trials):
+            pool = rng.random((ratio * b, 2))
+            scores = f(pool)
+            top = pdts.top_k(scores, b)
+            inside += bool(np.all(scores[top] >= -eps))
+            div = pdts.select_diverse(pool, scores, b, 1000.0, objective="sum")
+            spread_t.append(np.linalg.norm(pool[top] - pool[top].mean(0), axis=1).mean())
+            spread_d.append(np.linalg.norm(pool[div] - pool[div].mean(0), axis=1).mean())
+        concentration.append(inside / trials)
+        coverage_topk.append(np.mean(spread_t))
+        coverage_div.append(np.mean(spread_d))
+    assert concentration == sorted(concentration) and concentration[-1] > 0.9
+    assert concentration[0] < 0.1
+    assert coverage_topk[-1] < 0.2 * coverage_topk[0]  # top-B collapses onto the peak
+    assert min(coverage_div) > 0.25  # diversity still spans the unit square
+
+
+def test_selectors_used_by_samplers():
+    points, scores = _instance(3)
+    unit = points
+    assert np.array_equal(pdts.TopK()(points, unit, scores, 5), pdts.top_k(scores, 5))
+    div = pdts.Diverse(2.0, objective="min", coords="raw")
+    assert np.array_equal(div(points, unit, scores, 5),
+                          pdts.select_diverse(points, scores, 5, 2.0, objective="min"))
