@@ -216,12 +216,15 @@ class RiskLearner:
     @torch.no_grad()
     def sample_risks(
         self, x: np.ndarray | Tensor, num_samples: int, generator: torch.Generator,
-        chunk_size: int = 262_144,
+        chunk_size: int | None = None,
     ) -> Tensor:
         """Joint posterior draws of the risk: `num_samples x n`.
 
-        Each row uses one `z` shared by all `n` candidates, i.e. one function draw.
+        Each row uses one `z` shared by all `n` candidates, i.e. one function draw. Candidates
+        are decoded in chunks of `chunk_size` (default: about 2^21 / num_samples) so the
+        `num_samples x chunk x hidden` activations stay near 100 MB for any pool size.
         """
+        chunk_size = chunk_size or max(1, 2**21 // num_samples)
         mu, sigma = self.posterior()
         z = mu + sigma * torch.randn(num_samples, self.config.z_dim, generator=generator)
         xt = torch.as_tensor(x, dtype=torch.float32)

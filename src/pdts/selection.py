@@ -95,24 +95,34 @@ def select_diverse(
     if objective != "min" and pair_normalise and k > 1:
         weight = gamma / (k * (k - 1))
     base = score_scale * scores
-    # running distance term per candidate: sum (or min) over the chosen set
+    # squared distances from the newest pick via |x|^2 - 2 x.p + |p|^2: one mat-vec per round
+    # instead of an n x d difference array (about 3x faster for large pools)
+    sq_norms = np.einsum("nd,nd->n", points, points)
     diversity = np.zeros(n) if objective != "min" else np.full(n, np.inf)
+    value, dist = np.empty(n), np.empty(n)
     chosen = np.empty(k, dtype=np.int64)
     taken = np.zeros(n, dtype=bool)
     for t in range(k):
-        value = base.copy() if t == 0 else base + weight * diversity
+        if t == 0:
+            value[:] = base
+        else:
+            np.multiply(diversity, weight, out=value)
+            value += base
         value[taken] = -np.inf
         pick = int(np.argmax(value))
         chosen[t], taken[pick] = pick, True
         if t + 1 < k:
-            diff = points - points[pick]
-            sq = np.einsum("nd,nd->n", diff, diff)
-            if objective == "sum":
-                diversity += np.sqrt(sq)
-            elif objective == "sum_squared":
-                diversity += sq
+            np.matmul(points, points[pick], out=dist)
+            dist *= -2.0
+            dist += sq_norms
+            dist += sq_norms[pick]
+            np.maximum(dist, 0.0, out=dist)  # rounding can dip just below 0
+            if objective == "sum_squared":
+                diversity += dist
+            elif objective == "sum":
+                diversity += np.sqrt(dist, out=dist)
             else:
-                np.minimum(diversity, np.sqrt(sq), out=diversity)
+                np.minimum(diversity, np.sqrt(dist, out=dist), out=diversity)
     return chosen
 
 
