@@ -1,0 +1,1 @@
+"""Integrations of the task samplers with learners (batched functional MAML, RL wrappers)."""
