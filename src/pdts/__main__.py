@@ -1,0 +1,5 @@
+import sys
+
+from pdts.cli import main
+
+sys.exit(main())

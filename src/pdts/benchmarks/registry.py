@@ -1,0 +1,35 @@
+"""Benchmarks by name. Modules are imported on first use, so `pdts list` stays light."""
+
+from __future__ import annotations
+
+import importlib
+
+from pdts.benchmarks.base import Benchmark
+from pdts.errors import UnknownNameError
+
+_BENCHMARKS = {
+    "sinusoid-v0": "pdts.benchmarks.sinusoid:SinusoidBenchmark",
+}
+_ALIASES = {"sinusoid": "sinusoid-v0"}
+
+
+def available_benchmarks() -> list[str]:
+    return list(_BENCHMARKS)
+
+
+def register_benchmark(name: str, target: str, alias: str | None = None) -> None:
+    """Add a benchmark given as "module:Class" (used by the DR benchmarks and by users)."""
+    _BENCHMARKS[name] = target
+    if alias:
+        _ALIASES[alias] = name
+
+
+def get_benchmark(name: str) -> Benchmark:
+    key = _ALIASES.get(name, name)
+    if key not in _BENCHMARKS:
+        raise UnknownNameError(
+            f"`benchmark` must be one of {available_benchmarks()} (or an alias in "
+            f"{sorted(_ALIASES)}); got {name!r}"
+        )
+    module, _, attr = _BENCHMARKS[key].partition(":")
+    return getattr(importlib.import_module(module), attr)()

@@ -1,0 +1,74 @@
+"""Task-conditioned Gymnasium versions of the paper's three domain-randomisation environments.
+
+- `pdts/LunarLanderDR-v0`: main engine power in [4, 20], default 13.0; obs 8, act 2; 1000 steps.
+  (`LunarLanderDR(task_low=1, task_high=23)` for the out-of-distribution test.)
+- `pdts/LunarLanderDR-authors-v0`: the same with side engine power 6.0, as in the authors' code
+  (gymnasium's is 0.6).
+- `pdts/PusherDR-v0`: puck frictionloss in [0.004, 0.01] and damping in [0.01, 0.025], default
+  (0.01, 0.025); obs 12, act 3; 100 steps.
+- `pdts/ErgoReacherDR-v0`: 4 servo force limits in [0.1, 2] N m, then 4 max joint velocities in
+  [2, 20] rad/s, default (1, 1, 1, 1, 18, 18, 18, 18); obs 10, act 4; 100 steps.
+
+Call `register_envs()` once, then `gymnasium.make(id)`. Each env has `task_space` (a
+`pdts.spaces.Box`), `default_task`, `task` and `set_task(task)` (pending until the next reset);
+`reset(options={"task": task})` sets the task directly and `info["task"]` is returned by `reset`
+and every `step` (see `pdts.envs._task`). Gymnasium >= 1.0 wrappers do not forward attributes, so
+call these on `env.unwrapped`.
+
+Importing this package registers nothing; the env modules (and Box2D / MuJoCo) are imported only
+when an env is made or its class is accessed here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+ENV_IDS = (
+    "pdts/LunarLanderDR-v0",
+    "pdts/LunarLanderDR-authors-v0",
+    "pdts/PusherDR-v0",
+    "pdts/ErgoReacherDR-v0",
+)
+
+_SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = (
+    ("pdts/LunarLanderDR-v0", "pdts.envs.lunar_lander:LunarLanderDR", 1000, {}),
+    (
+        "pdts/LunarLanderDR-authors-v0",
+        "pdts.envs.lunar_lander:LunarLanderDR",
+        1000,
+        {"side_engine_power": 6.0},
+    ),
+    ("pdts/PusherDR-v0", "pdts.envs.pusher:PusherDR", 100, {}),
+    ("pdts/ErgoReacherDR-v0", "pdts.envs.ergo_reacher:ErgoReacherDR", 100, {}),
+)
+
+_CLASSES = {
+    "LunarLanderDR": "pdts.envs.lunar_lander",
+    "PusherDR": "pdts.envs.pusher",
+    "ErgoReacherDR": "pdts.envs.ergo_reacher",
+    "TaskConditionedEnv": "pdts.envs._task",
+}
+
+__all__ = ["ENV_IDS", "ErgoReacherDR", "LunarLanderDR", "PusherDR", "TaskConditionedEnv",
+           "register_envs"]
+
+
+def register_envs() -> None:
+    """Register the pdts env ids with gymnasium; ids already in the registry are left alone."""
+    import gymnasium
+
+    for env_id, entry_point, max_steps, kwargs in _SPECS:
+        if env_id in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=env_id, entry_point=entry_point, max_episode_steps=max_steps, kwargs=dict(kwargs)
+        )
+
+
+def __getattr__(name: str) -> Any:
+    """Import an env class lazily, so `import pdts.envs` does not pull in Box2D or MuJoCo."""
+    if name in _CLASSES:
+        import importlib
+
+        return getattr(importlib.import_module(_CLASSES[name]), name)
+    raise AttributeError(f"module 'pdts.envs' has no attribute {name!r}")

@@ -1,0 +1,176 @@
+"""Planar 3-DoF pusher with the puck's joint friction and damping as the task (`pdts/PusherDR-v0`).
+
+Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-py) on the official
+`mujoco` bindings; the model is `assets/pusher3dof.xml`.
+
+- Task (2-d, physical units): `[puck_frictionloss in [0.004, 0.01], puck_damping in [0.01, 0.025]]`,
+  written into `model.dof_frictionloss` / `model.dof_damping` of BOTH puck slide joints
+  (`obj_slidex`, `obj_slidey`) at reset (no XML rebuild, unlike the original). Default
+  (0.01, 0.025), the reference values; the paper's hard env is multipliers [0.4, 0.5] of these.
+- Physics: zero gravity, the puck (0.04 kg) slides on two slide joints and does not touch the
+  table, so the task terms are the only forces that stop it once the arm has pushed it. The arm
+  has three 0.5 m links (hinges about z, damping 1, armature 0.04) and a U-shaped paddle.
+  MuJoCo timestep 0.01 s, frame_skip 5 (dt = 0.05 s), horizon 100 (TimeLimit).
+- Action (3-d, [-1, 1]): joint torques in N m (motor gear 1). The authors fed TD3's +-1 output
+  into motors with ctrlrange +-3, so +-1 N m is also what their agent applied.
+- Observation (12-d, float64): arm joint angles (3), arm joint velocities (3), fingertip xy (the
+  paddle centre; the authors used the wrist body's position), puck xy, goal xy. World frame, base
+  at the origin.
+- Reward: `-0.1 ||a||^2 - ||puck_xy - goal_xy||`, the distance measured BEFORE the physics step,
+  as in the authors' code (so a step's reward does not see the step's own push). The penalty uses
+  the action as passed (the physics clamps it to [-1, 1]). Never terminates; info also holds
+  `goal_dist` (puck-goal) and `arm_dist` (puck-fingertip), both pre-step.
+- Reset: arm angles = initial pose + U(-0.1, 0.1) rad, at rest; puck ~ U([0.4, -1.0], [1.2, -0.5]),
+  goal ~ U([0.8, -1.2], [1.2, -0.8]) with ||puck - goal|| > 0.45 (the authors' ranges, drawn from
+  the env's own `np_random`; theirs used the global `np.random`); a puck that would start in
+  contact with the arm is redrawn. The links are 0.5 m (theirs 0.4 m) so that the pushed puck can
+  reach every goal without having to be flung.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.mujoco import MujocoEnv
+from gymnasium.utils import EzPickle
+
+from pdts.envs._task import TaskConditionedEnv
+from pdts.spaces import Box
+
+_ASSET = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets", "pusher3dof.xml")
+
+PUCK_LOW = np.array([0.4, -1.0])
+PUCK_HIGH = np.array([1.2, -0.5])
+GOAL_LOW = np.array([0.8, -1.2])
+GOAL_HIGH = np.array([1.2, -0.8])
+MIN_PUCK_GOAL_DIST = 0.45
+GOAL_Z = -0.14
+
+
+class PusherDR(TaskConditionedEnv, MujocoEnv, EzPickle):
+    """3-DoF planar pusher; task `[puck_frictionloss, puck_damping]` (see the module docstring)."""
+
+    metadata = {
+        "render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"],
+        "render_fps": 20,
+    }
+    task_space = Box([0.004, 0.01], [0.01, 0.025], names=["puck_frictionloss", "puck_damping"])
+    DEFAULT_TASK = (0.01, 0.025)
+    FRAME_SKIP = 5
+
+    def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480):
+        EzPickle.__init__(self, render_mode=render_mode, width=width, height=height)
+        observation_space = spaces.Box(-np.inf, np.inf, shape=(12,), dtype=np.float64)
+        MujocoEnv.__init__(
+            self,
+            _ASSET,
+            self.FRAME_SKIP,
+            observation_space=observation_space,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            default_camera_config={"distance": 3.0, "lookat": np.array([0.6, -0.5, 0.0]),
+                                   "elevation": -90.0},
+        )
+        model = self.model
+        arm, puck = ("shoulder", "elbow", "wrist"), ("obj_slidex", "obj_slidey")
+        self._arm_qpos = np.array([model.joint(n).qposadr[0] for n in arm])
+        self._arm_dof = np.array([model.joint(n).dofadr[0] for n in arm])
+        self._puck_qpos = np.array([model.joint(n).qposadr[0] for n in puck])
+        self._puck_dof = np.array([model.joint(n).dofadr[0] for n in puck])
+        self._tip_site = model.site("fingertip").id
+        self._puck_geom = model.geom("puck_geom").id
+        self._goal_mocap = model.body_mocapid[model.body("goal").id]
+        self._goal = np.array([1.0, -1.0])
+        self._init_task()
+
+    # --- task -------------------------------------------------------------------------------
+    def _apply_task(self, task: np.ndarray) -> None:
+        self.model.dof_frictionloss[self._puck_dof] = task[0]
+        self.model.dof_damping[self._puck_dof] = task[1]
+
+    # --- gymnasium API ----------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        self._begin_reset(options)
+        return super().reset(seed=seed, options=options)
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return self._task_info()
+
+    def reset_model(self) -> np.ndarray:
+        rng = self.np_random
+        qpos = self.init_qpos.copy()
+        qvel = np.zeros_like(self.init_qvel)
+        qpos[self._arm_qpos] += rng.uniform(-0.1, 0.1, size=3)
+        while True:
+            puck = rng.uniform(PUCK_LOW, PUCK_HIGH)
+            goal = rng.uniform(GOAL_LOW, GOAL_HIGH)
+            if np.linalg.norm(puck - goal) <= MIN_PUCK_GOAL_DIST:
+                continue
+            qpos[self._puck_qpos] = puck
+            self.set_state(qpos, qvel)  # runs mj_forward, so contacts are up to date
+            if not self._puck_touches_arm():
+                break
+        self._goal = goal
+        self.data.mocap_pos[self._goal_mocap] = [goal[0], goal[1], GOAL_Z]
+        mujoco.mj_forward(self.model, self.data)
+        return self._get_obs()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (3,):
+            raise ValueError(f"`action` must have shape (3,); got {action.shape}")
+        puck = self.data.qpos[self._puck_qpos]
+        goal_dist = float(np.linalg.norm(puck - self._goal))
+        arm_dist = float(np.linalg.norm(puck - self.data.site_xpos[self._tip_site, :2]))
+        reward = -0.1 * float(np.dot(action, action)) - goal_dist
+
+        self.data.ctrl[:] = action
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        if self.render_mode == "human":
+            self.render()
+        info = {"goal_dist": goal_dist, "arm_dist": arm_dist, **self._task_info()}
+        return self._get_obs(), reward, False, False, info
+
+    def render(self) -> Any:
+        try:
+            return super().render()
+        except Exception as exc:  # pragma: no cover - depends on the machine's OpenGL
+            raise RuntimeError(
+                f"PusherDR could not render with render_mode={self.render_mode!r}; MuJoCo "
+                "rendering needs an OpenGL backend (e.g. MUJOCO_GL=egl or osmesa)"
+            ) from exc
+
+    # --- helpers ----------------------------------------------------------------------------
+    @property
+    def goal(self) -> np.ndarray:
+        """Goal xy of the current episode."""
+        return self._goal.copy()
+
+    @property
+    def puck_xy(self) -> np.ndarray:
+        """Current puck xy."""
+        return self.data.qpos[self._puck_qpos].copy()
+
+    def _puck_touches_arm(self) -> bool:
+        if self.data.ncon == 0:
+            return False
+        geom1 = self.data.contact.geom1[: self.data.ncon]
+        geom2 = self.data.contact.geom2[: self.data.ncon]
+        return bool(np.any((geom1 == self._puck_geom) | (geom2 == self._puck_geom)))
+
+    def _get_obs(self) -> np.ndarray:
+        data = self.data
+        return np.concatenate([
+            data.qpos[self._arm_qpos],
+            data.qvel[self._arm_dof],
+            data.site_xpos[self._tip_site, :2],
+            data.qpos[self._puck_qpos],
+            self._goal,
+        ])
