@@ -9,7 +9,10 @@ Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-p
   (0.01, 0.025), the reference values; the paper's hard env is multipliers [0.4, 0.5] of these.
 - Physics: zero gravity, the puck (0.04 kg) slides on two slide joints and does not touch the
   table, so the task terms are the only forces that stop it once the arm has pushed it. The arm
-  has three 0.5 m links (hinges about z, damping 1, armature 0.04) and a U-shaped paddle.
+  has links of 0.5, 0.5 and 0.55 m (theirs 0.4 m each, so the puck reached the far goals only by
+  sliding; ours can push it onto every goal) with hinges about z (damping 1, armature 0.04, as
+  theirs), a lighter build (density 100 vs 300, so a strike sends the puck sliding) and a
+  U-shaped paddle.
   MuJoCo timestep 0.01 s, frame_skip 5 (dt = 0.05 s), horizon 100 (TimeLimit).
 - Action (3-d, [-1, 1]): joint torques in N m (motor gear 1). The authors fed TD3's +-1 output
   into motors with ctrlrange +-3, so +-1 N m is also what their agent applied.
@@ -23,8 +26,7 @@ Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-p
 - Reset: arm angles = initial pose + U(-0.1, 0.1) rad, at rest; puck ~ U([0.4, -1.0], [1.2, -0.5]),
   goal ~ U([0.8, -1.2], [1.2, -0.8]) with ||puck - goal|| > 0.45 (the authors' ranges, drawn from
   the env's own `np_random`; theirs used the global `np.random`); a puck that would start in
-  contact with the arm is redrawn. The links are 0.5 m (theirs 0.4 m) so that the pushed puck can
-  reach every goal without having to be flung.
+  contact with the arm is redrawn (about 1 reset in 100).
 """
 
 from __future__ import annotations

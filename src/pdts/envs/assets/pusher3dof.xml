@@ -1,14 +1,17 @@
 <!--
-  Planar 3-DoF pusher for pdts/PusherDR-v0 (written for pdts; same geometry and dynamics regime as
-  the Pusher3DOF env of active-domainrand that the paper uses, but not a copy of its file).
+  Planar 3-DoF pusher for pdts/PusherDR-v0, written for pdts after the Pusher3DOF env of
+  active-domainrand that the paper uses (same puck/goal coordinates, joint damping 1, armature
+  0.04, +-1 N m torques, timestep 0.01 x frame_skip 5), not a copy of its file.
 
-  Zero gravity, everything moves in the horizontal plane z = 0. The arm (three 0.5 m links on
-  hinge joints about z, base at the origin) ends in a U-shaped paddle. The puck is a cylinder on
-  two slide joints (obj_slidex / obj_slidey, qpos = world x / y). It does not touch the table
-  (the table is visual only), so the slide joints' frictionloss and damping - the task, written
-  into model.dof_frictionloss / model.dof_damping at every reset - are the only forces that slow
-  it down. Contacts are frictionless (condim 1) as in the original, so the arm can only push.
-  The goal is a mocap marker with no dofs and no collisions.
+  Zero gravity; everything moves in the horizontal plane z = 0. The arm (links of 0.5, 0.5 and
+  0.55 m, longer than the original 0.4 m so the pushed puck can reach every goal; density 100
+  instead of 300 so a strike sends the puck sliding) has hinge joints about z, its base at the
+  origin, and ends in a U-shaped paddle. The puck (0.04 kg cylinder) moves on two slide joints
+  (obj_slidex / obj_slidey, qpos = world x / y) and does not touch the table (visual only), so the
+  slide joints' frictionloss and damping - the task, written into model.dof_frictionloss /
+  model.dof_damping at every reset - are the only forces that slow it down. Contacts are
+  frictionless (condim 1) as in the original, so the arm can only push. The goal is a mocap
+  marker with no dofs and no collisions.
 -->
 <mujoco model="pdts_pusher3dof">
   <compiler angle="degree" inertiafromgeom="true" autolimits="true"/>
@@ -34,12 +37,12 @@
           <geom name="link2_geom" type="capsule" fromto="0 0 0 0.5 0 0" size="0.06"/>
           <body name="link3" pos="0.5 0 0" euler="0 0 -90">
             <joint name="wrist" type="hinge" axis="0 0 1" range="-133 132"/>
-            <geom name="link3_geom" type="capsule" fromto="0 0 0 0.5 0 0" size="0.06"/>
-            <body name="paddle" pos="0.5 0 0">
+            <geom name="link3_geom" type="capsule" fromto="0 0 0 0.55 0 0" size="0.06"/>
+            <body name="paddle" pos="0.55 0 0">
               <geom name="paddle_bar" type="capsule" fromto="0 -0.18 0 0 0.18 0" size="0.04"/>
-              <geom name="paddle_left" type="capsule" fromto="0 -0.18 0 0.16 -0.18 0" size="0.035"/>
-              <geom name="paddle_right" type="capsule" fromto="0 0.18 0 0.16 0.18 0" size="0.035"/>
-              <site name="fingertip" pos="0.08 0 0" size="0.02" rgba="0.1 0.4 0.1 1"/>
+              <geom name="paddle_left" type="capsule" fromto="0 -0.18 0 0.12 -0.18 0" size="0.035"/>
+              <geom name="paddle_right" type="capsule" fromto="0 0.18 0 0.12 0.18 0" size="0.035"/>
+              <site name="fingertip" pos="0.06 0 0" size="0.02" rgba="0.1 0.4 0.1 1"/>
             </body>
           </body>
         </body>
