@@ -1,0 +1,253 @@
+"""`pdts report DIR`: aggregate finished runs into a markdown table and PNG plots.
+
+Runs are grouped by (benchmark, label); each cell is the mean +- standard error over seeds
+(s.e. = sample std / sqrt(n); blank when n = 1). Metrics come from each run's `result.json`
+(final evaluation, and the checkpoint chosen by model selection when the benchmark has one) and
+curves from `metrics.jsonl`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdts.errors import InputDataError
+from pdts.metrics import cvar
+from pdts.runs import RunDir, atomic_write_bytes
+
+COLUMNS = ("test_mean", "test_cvar0.5", "test_cvar0.7", "test_cvar0.9")
+
+
+@dataclass
+class Run:
+    path: Path
+    config: dict[str, Any]
+    result: dict[str, Any]
+    metrics: list[dict[str, Any]]
+
+    @property
+    def benchmark(self) -> str:
+        return self.result.get("benchmark", self.config.get("benchmark", "?"))
+
+    @property
+    def label(self) -> str:
+        return self.result.get("label") or self.config.get("label") or self.config["method"]
+
+    @property
+    def higher_is_better(self) -> bool:
+        return bool(self.result.get("higher_is_better", False))
+
+
+def load_runs(root: str | Path) -> list[Run]:
+    """Every finished run directory below `root` (unfinished ones are listed by `pending`)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputDataError(f"`dir` must be an existing directory of runs; got {root}")
+    runs = []
+    for result_path in sorted(root.rglob("result.json")):
+        run_dir = RunDir(result_path.parent)
+        runs.append(Run(run_dir.path, run_dir.read_config(), run_dir.read_result(),
+                        run_dir.read_metrics()))
+    return runs
+
+
+def pending(root: str | Path) -> list[Path]:
+    return sorted(p.parent for p in Path(root).rglob("config.json")
+                  if not (p.parent / "result.json").exists())
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    array = np.asarray(values, dtype=float)
+    se = float(array.std(ddof=1) / math.sqrt(array.size)) if array.size > 1 else float("nan")
+    return float(array.mean()), se
+
+
+def _fmt(mean: float, se: float) -> str:
+    return f"{mean:.3f}" if math.isnan(se) else f"{mean:.3f} ± {se:.3f}"
+
+
+def _groups(runs: list[Run]) -> dict[str, dict[str, list[Run]]]:
+    grouped: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
+    for run in runs:
+        grouped[run.benchmark][run.label].append(run)
+    return grouped
+
+
+def markdown(runs: list[Run], root: Path) -> str:
+    lines = [f"# Report: {root}", ""]
+    for bench, by_label in _groups(runs).items():
+        higher = next(iter(by_label.values()))[0].higher_is_better
+        unit = "return, higher is better" if higher else "loss, lower is better"
+        for source, title in (("final", "final evaluation"), ("selected", "selected checkpoint")):
+            if not any(r.result.get(source) for rs in by_label.values() for r in rs):
+                continue
+            lines += [f"## {bench}: {title} ({unit})", "",
+                      "| method | seeds | " + " | ".join(c.replace("test_", "") for c in COLUMNS)
+                      + " | evaluations |",
+                      "|---" * (len(COLUMNS) + 3) + "|"]
+            cells: dict[str, list[tuple[float, float]]] = {}
+            for label, rs in by_label.items():
+                records = [_metrics_of(r, source) for r in rs]
+                cells[label] = [mean_se([m[c] for m in records]) for c in COLUMNS]
+            best = {}
+            for i in range(len(COLUMNS)):
+                pick = max if higher else min
+                best[i] = pick(cells, key=lambda lab: cells[lab][i][0])
+            for label, rs in by_label.items():
+                row = [f"**{_fmt(*cells[label][i])}**" if best[i] == label else
+                       _fmt(*cells[label][i]) for i in range(len(COLUMNS))]
+                evals = np.mean([r.result.get("evaluations", float("nan")) for r in rs])
+                lines.append(f"| {label} | {len(rs)} | " + " | ".join(row) + f" | {evals:.0f} |")
+            lines.append("")
+        timing = [(label, np.mean([r.result.get("timing", {}).get("maml_s", np.nan) +
+                                   r.result.get("timing", {}).get("sampler_s", np.nan) +
+                                   r.result.get("timing", {}).get("eval_s", np.nan)
+                                   for r in rs])) for label, rs in by_label.items()]
+        if any(not math.isnan(t) for _, t in timing):
+            lines += [f"Mean compute time per run (s): " +
+                      ", ".join(f"{label} {t:.0f}" for label, t in timing), ""]
+    waiting = pending(root)
+    if waiting:
+        lines += [f"{len(waiting)} run(s) not finished (not in the table): "
+                  + ", ".join(str(p.relative_to(root)) for p in waiting[:10]), ""]
+    return "\n".join(lines)
+
+
+def _metrics_of(run: Run, source: str) -> dict[str, float]:
+    record = run.result.get(source) or {}
+    return record.get("metrics", record) if source == "selected" else record
+
+
+def _curves(runs: list[Run], key: str, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and s.e. over runs of `key` at the iterations every run logged."""
+    series = []
+    for run in runs:
+        points = {r["iteration"]: r[key] for r in run.metrics if r.get("kind") == kind and key in r}
+        series.append(points)
+    common = sorted(set.intersection(*(set(s) for s in series))) if series else []
+    if not common:
+        return np.array([]), np.array([]), np.array([])
+    values = np.array([[s[i] for i in common] for s in series])
+    se = values.std(0, ddof=1) / math.sqrt(len(series)) if len(series) > 1 else np.zeros(len(common))
+    return np.array(common), values.mean(0), se
+
+
+def plot(runs: list[Run], out: Path) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths: dict[str, str] = {}
+    for bench, by_label in _groups(runs).items():
+        higher = next(iter(by_label.values()))[0].higher_is_better
+        slug = bench.replace("/", "_")
+        xlabel = "environment steps" if higher else "iteration"
+
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        for ax, key, title in zip(axes, ("test_mean", "test_cvar0.9"), ("average", "CVaR$_{0.9}$")):
+            for label, rs in by_label.items():
+                x, m, se = _curves(rs, key, "eval")
+                if x.size:
+                    ax.plot(x, m, label=label)
+                    ax.fill_between(x, m - se, m + se, alpha=0.2)
+            ax.set(title=f"{bench}: test {title}", xlabel=xlabel,
+                   ylabel="return" if higher else "MSE")
+            if not higher:
+                ax.set_yscale("log")
+        axes[1].legend(fontsize=7)
+        paths[f"{slug}_curves"] = _save(fig, out / f"{slug}_curves.png")
+
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        alphas = np.linspace(0.05, 0.95, 19)
+        for label, rs in by_label.items():
+            per_task = [r.result["final_test_per_task"] for r in rs if "final_test_per_task" in r.result]
+            if per_task:
+                curve = [np.mean([cvar(v, a, returns=higher) for v in per_task]) for a in alphas]
+                ax.plot(alphas, curve, marker=".", label=label)
+        ax.set(title=f"{bench}: CVaR$_\\alpha$ of the final test set", xlabel="alpha",
+               ylabel="return" if higher else "MSE")
+        ax.legend(fontsize=7)
+        paths[f"{slug}_cvar_alpha"] = _save(fig, out / f"{slug}_cvar_alpha.png")
+
+        hist_labels = [lab for lab, rs in by_label.items()
+                       if "selected_task_histogram" in rs[0].result and
+                       rs[0].config["method"] in ("mpts", "pdts", "mpts+p", "mpts+d", "erm")]
+        if hist_labels:
+            fig, axes = plt.subplots(1, len(hist_labels), figsize=(3.2 * len(hist_labels), 3.2),
+                                     squeeze=False)
+            for ax, label in zip(axes[0], hist_labels):
+                counts = sum(np.asarray(r.result["selected_task_histogram"])[-1]
+                             for r in by_label[label])
+                freq = counts / counts.sum()
+                ax.imshow(freq.T, origin="lower", extent=(0.1, 5.0, 0.0, math.pi), aspect="auto",
+                          cmap="viridis")
+                ax.set(title=f"{label}\n(2nd half of training)", xlabel="amplitude a",
+                       ylabel="phase b")
+            paths[f"{slug}_task_histogram"] = _save(fig, out / f"{slug}_task_histogram.png")
+
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        drawn = False
+        for label, rs in by_label.items():
+            x, m, se = _curves(rs, "pearson", "train")
+            if x.size:
+                ax.plot(x, m, label=label)
+                ax.fill_between(x, m - se, m + se, alpha=0.2)
+                drawn = True
+        if drawn:
+            ax.set(title=f"{bench}: risk-learner Pearson correlation", xlabel=xlabel,
+                   ylabel="PCC(predicted, realised risk)")
+            ax.axhline(0, color="grey", lw=0.5)
+            ax.legend(fontsize=7)
+            paths[f"{slug}_pearson"] = _save(fig, out / f"{slug}_pearson.png")
+        else:
+            plt.close(fig)
+
+        ood = [(label, rs) for label, rs in by_label.items() if rs[0].result.get("ood")]
+        if ood:
+            fig, ax = plt.subplots(figsize=(6, 4))
+            for label, rs in ood:
+                xs = rs[0].result["ood"]["main_engine_power"]
+                ys = np.mean([r.result["ood"]["mean_return"] for r in rs], axis=0)
+                ax.plot(xs, ys, marker=".", label=label)
+            ax.axvspan(4, 20, color="grey", alpha=0.1, label="training range")
+            ax.set(title=f"{bench}: out-of-distribution returns", xlabel="main engine power",
+                   ylabel="mean return")
+            ax.legend(fontsize=7)
+            paths[f"{slug}_ood"] = _save(fig, out / f"{slug}_ood.png")
+    return paths
+
+
+def _save(fig, path: Path) -> str:
+    import io
+
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
+    return str(path)
+
+
+def write_report(root: str | Path, *, out: str | Path | None = None,
+                 plots: bool = True) -> dict[str, str]:
+    """Write `report.md` (and plots) for the runs below `root`; returns the written paths."""
+    root = Path(root)
+    runs = load_runs(root)
+    if not runs:
+        raise InputDataError(f"`dir` must contain finished runs (result.json); found none in {root}")
+    out = Path(out) if out is not None else root
+    paths = plot(runs, out) if plots else {}
+    text = markdown(runs, root)
+    if paths:
+        text += "\n" + "\n".join(f"![{name}]({Path(p).name})" for name, p in paths.items()) + "\n"
+    report_path = out / "report.md"
+    atomic_write_bytes(report_path, text.encode())
+    return {"markdown": str(report_path), **paths}
