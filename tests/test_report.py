@@ -1,0 +1,53 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pdts
+from pdts.report import write_report
+from pdts.runs import RunDir
+
+
+def _fixture(root: Path):
+    """Two methods x two seeds of hand-made sinusoid-like runs with known numbers."""
+    rng = np.random.default_rng(0)
+    for label, offset in (("erm", 1.0), ("pdts", 0.5)):
+        for seed in (0, 1):
+            run = RunDir(root / label / f"seed{seed}")
+            run.start({"benchmark": "sinusoid-v0", "method": label, "seed": seed,
+                       "label": label}, resume=False)
+            for it in (0, 10, 20):
+                run.log({"iteration": it, "kind": "eval", "test_mean": offset + seed + 10 - it / 10,
+                         "test_cvar0.5": 1.0, "test_cvar0.7": 2.0, "test_cvar0.9": 3.0})
+                run.log({"iteration": it, "kind": "train", "pearson": 0.1 * it / 10})
+            final = {"iteration": 20, "kind": "eval", "test_mean": offset + seed,
+                     "test_cvar0.5": offset + 1, "test_cvar0.7": offset + 2,
+                     "test_cvar0.9": offset + 3 + seed}
+            hist = np.zeros((2, 4, 4))
+            hist[1, seed, 2] = 5
+            run.finish({"benchmark": "sinusoid-v0", "method": label, "label": label, "seed": seed,
+                        "final": final, "final_test_per_task": rng.random(20).tolist(),
+                        "selected": {"iteration": 20, "metrics": final}, "evaluations": 320,
+                        "selected_task_histogram": hist.tolist(),
+                        "timing": {"maml_s": 1.0, "sampler_s": 2.0, "eval_s": 3.0}})
+    RunDir(root / "erm" / "seed9").start({"benchmark": "sinusoid-v0", "method": "erm",
+                                          "seed": 9}, resume=False)  # unfinished
+
+
+def test_report_table_and_plots(tmp_path):
+    _fixture(tmp_path)
+    paths = write_report(tmp_path)
+    text = Path(paths["markdown"]).read_text()
+    # erm mean over seeds: (1.0 + 2.0) / 2 = 1.5, s.e. = std([1, 2], ddof=1) / sqrt(2) = 0.5
+    assert "| erm | 2 | 1.500 ± 0.500 |" in text
+    assert "| pdts | 2 | **1.000 ± 0.500** |" in text  # lower is better -> bold
+    assert "1 run(s) not finished" in text and "erm/seed9" in text
+    for key in ("curves", "cvar_alpha", "task_histogram", "pearson"):
+        png = Path(paths[f"sinusoid-v0_{key}"])
+        assert png.exists() and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_report_on_empty_dir_is_a_clear_error(tmp_path):
+    with pytest.raises(pdts.InputDataError, match="must contain finished runs"):
+        write_report(tmp_path)
