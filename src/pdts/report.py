@@ -104,18 +104,32 @@ def markdown(runs: list[Run], root: Path) -> str:
                 evals = np.mean([r.result.get("evaluations", float("nan")) for r in rs])
                 lines.append(f"| {label} | {len(rs)} | " + " | ".join(row) + f" | {evals:.0f} |")
             lines.append("")
-        timing = [(label, np.mean([r.result.get("timing", {}).get("maml_s", np.nan) +
-                                   r.result.get("timing", {}).get("sampler_s", np.nan) +
-                                   r.result.get("timing", {}).get("eval_s", np.nan)
-                                   for r in rs])) for label, rs in by_label.items()]
-        if any(not math.isnan(t) for _, t in timing):
-            lines += [f"Mean compute time per run (s): " +
-                      ", ".join(f"{label} {t:.0f}" for label, t in timing), ""]
+        lines += _timing_table(by_label)
     waiting = pending(root)
     if waiting:
         lines += [f"{len(waiting)} run(s) not finished (not in the table): "
                   + ", ".join(str(p.relative_to(root)) for p in waiting[:10]), ""]
     return "\n".join(lines)
+
+
+def _timing_table(by_label: dict[str, list[Run]]) -> list[str]:
+    """Mean per-run compute split (benchmarks that record `timing` with `*_s` entries)."""
+    keys = sorted({k[:-2] for rs in by_label.values() for r in rs
+                   for k in r.result.get("timing", {}) if k.endswith("_s")})
+    if not keys:
+        return []
+    lines = ["Compute per run (mean over seeds; seconds, and ms per iteration where recorded):", "",
+             "| method | " + " | ".join(keys) + " | total |", "|---" * (len(keys) + 2) + "|"]
+    for label, rs in by_label.items():
+        cells, total = [], 0.0
+        for key in keys:
+            sec = float(np.mean([r.result.get("timing", {}).get(f"{key}_s", np.nan) for r in rs]))
+            per = [r.result.get("timing", {}).get(f"{key}_ms_per_iteration") for r in rs]
+            total += sec
+            cells.append(f"{sec:.1f} s" + (f" ({np.mean(per):.2f} ms/it)" if None not in per
+                                            else ""))
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {total:.1f} s |")
+    return lines + [""]
 
 
 def _metrics_of(run: Run, source: str) -> dict[str, float]:
