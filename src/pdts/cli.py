@@ -153,7 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="aggregate run directories into tables and plots")
     report.add_argument("dir", help="directory containing run directories (searched recursively)")
-    report.add_argument("--out", default=None, help="where to write report.md and plots (default DIR)")
+    report.add_argument("--out", default=None,
+                        help="where to write report.md and plots (default DIR)")
     report.add_argument("--no-plots", action="store_true")
     report.set_defaults(func=cmd_report)
     return parser

@@ -92,7 +92,10 @@ class SerialBackend:
     def run(self, specs, resume, on_progress):
         summaries = []
         for spec in specs:
-            summaries.append(_guarded(spec, resume, lambda d, t, s=spec: on_progress(s.run_dir, d, t)))
+            def progress(done: int, total: int, run_dir: str = spec.run_dir) -> None:
+                on_progress(run_dir, done, total)
+
+            summaries.append(_guarded(spec, resume, progress))
         return summaries
 
 

@@ -147,7 +147,10 @@ def _curves(runs: list[Run], key: str, kind: str) -> tuple[np.ndarray, np.ndarra
     if not common:
         return np.array([]), np.array([]), np.array([])
     values = np.array([[s[i] for i in common] for s in series])
-    se = values.std(0, ddof=1) / math.sqrt(len(series)) if len(series) > 1 else np.zeros(len(common))
+    if len(series) > 1:
+        se = values.std(0, ddof=1) / math.sqrt(len(series))
+    else:
+        se = np.zeros(len(common))
     return np.array(common), values.mean(0), se
 
 
@@ -180,7 +183,8 @@ def plot(runs: list[Run], out: Path) -> dict[str, str]:
         fig, ax = plt.subplots(figsize=(5.5, 4))
         alphas = np.linspace(0.05, 0.95, 19)
         for label, rs in by_label.items():
-            per_task = [r.result["final_test_per_task"] for r in rs if "final_test_per_task" in r.result]
+            per_task = [r.result["final_test_per_task"] for r in rs
+                        if "final_test_per_task" in r.result]
             if per_task:
                 curve = [np.mean([cvar(v, a, returns=higher) for v in per_task]) for a in alphas]
                 ax.plot(alphas, curve, marker=".", label=label)
@@ -256,7 +260,9 @@ def write_report(root: str | Path, *, out: str | Path | None = None,
     root = Path(root)
     runs = load_runs(root)
     if not runs:
-        raise InputDataError(f"`dir` must contain finished runs (result.json); found none in {root}")
+        raise InputDataError(
+            f"`dir` must contain finished runs (result.json); found none in {root}"
+        )
     out = Path(out) if out is not None else root
     paths = plot(runs, out) if plots else {}
     text = markdown(runs, root)

@@ -100,7 +100,9 @@ class Box(TaskSpace):
         low_arr = np.atleast_1d(as_float_array(low, "low"))
         high_arr = np.atleast_1d(as_float_array(high, "high"))
         if low_arr.ndim != 1 or low_arr.size == 0:
-            raise InputDataError(f"`low` must be a non-empty 1-d sequence; got shape {low_arr.shape}")
+            raise InputDataError(
+                f"`low` must be a non-empty 1-d sequence; got shape {low_arr.shape}"
+            )
         if high_arr.shape != low_arr.shape:
             raise InputDataError(
                 f"`high` must have the same shape as `low` {low_arr.shape}; got {high_arr.shape}"

@@ -42,7 +42,9 @@ class Benchmark(ABC):
         setting of the method's sampler (`gamma`), in that order of precedence.
         """
         if method not in available_samplers():
-            raise UnknownNameError(f"`method` must be one of {available_samplers()}; got {method!r}")
+            raise UnknownNameError(
+                f"`method` must be one of {available_samplers()}; got {method!r}"
+            )
         if preset not in self.presets:
             raise InputDataError(f"`preset` must be one of {list(self.presets)}; got {preset!r}")
         config = copy.deepcopy(self.default_config(method, preset))
