@@ -9,8 +9,16 @@ from pdts.errors import UnknownNameError
 
 _BENCHMARKS = {
     "sinusoid-v0": "pdts.benchmarks.sinusoid:SinusoidBenchmark",
+    "lunarlander-dr-v0": "pdts.benchmarks.dr:LunarLanderDRBenchmark",
+    "pusher-dr-v0": "pdts.benchmarks.dr:PusherDRBenchmark",
+    "ergoreacher-dr-v0": "pdts.benchmarks.dr:ErgoReacherDRBenchmark",
 }
-_ALIASES = {"sinusoid": "sinusoid-v0"}
+_ALIASES = {
+    "sinusoid": "sinusoid-v0",
+    "lunarlander": "lunarlander-dr-v0",
+    "pusher": "pusher-dr-v0",
+    "ergoreacher": "ergoreacher-dr-v0",
+}
 
 
 def available_benchmarks() -> list[str]:
