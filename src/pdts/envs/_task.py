@@ -113,3 +113,17 @@ class TaskConditionedEnv:
 
     def _apply_task(self, task: np.ndarray) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+class ExplainedRender:
+    """Mixin for MuJoCo envs: a rendering failure says which backend is missing."""
+
+    def render(self) -> Any:
+        try:
+            return super().render()  # type: ignore[misc]
+        except Exception as exc:  # pragma: no cover - depends on the machine's OpenGL
+            raise RuntimeError(
+                f"{type(self).__name__} could not render with render_mode="
+                f"{getattr(self, 'render_mode', None)!r}; MuJoCo rendering needs an OpenGL "
+                "backend (e.g. MUJOCO_GL=egl or osmesa)"
+            ) from exc

@@ -43,7 +43,7 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.utils import EzPickle
 
-from pdts.envs._task import TaskConditionedEnv
+from pdts.envs._task import ExplainedRender, TaskConditionedEnv
 from pdts.spaces import Box
 
 _ASSET = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets", "ergo_reacher4dof.xml")
@@ -58,7 +58,7 @@ GOAL_R_MIN, GOAL_R_MAX = 0.06, 0.20
 SUCCESS_DIST = 0.016
 
 
-class ErgoReacherDR(TaskConditionedEnv, MujocoEnv, EzPickle):
+class ErgoReacherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
     """4-DoF position-controlled reacher; task = 4 force limits + 4 velocity limits."""
 
     metadata = {
@@ -155,15 +155,6 @@ class ErgoReacherDR(TaskConditionedEnv, MujocoEnv, EzPickle):
         reward = 1.0 if dist < SUCCESS_DIST else -dist
         info = {"goal_dist": dist, **self._task_info()}
         return self._get_obs(), reward, False, False, info
-
-    def render(self) -> Any:
-        try:
-            return super().render()
-        except Exception as exc:  # pragma: no cover - depends on the machine's OpenGL
-            raise RuntimeError(
-                f"ErgoReacherDR could not render with render_mode={self.render_mode!r}; MuJoCo "
-                "rendering needs an OpenGL backend (e.g. MUJOCO_GL=egl or osmesa)"
-            ) from exc
 
     # --- helpers ----------------------------------------------------------------------------
     @property

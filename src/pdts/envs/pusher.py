@@ -40,7 +40,7 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco import MujocoEnv
 from gymnasium.utils import EzPickle
 
-from pdts.envs._task import TaskConditionedEnv
+from pdts.envs._task import ExplainedRender, TaskConditionedEnv
 from pdts.spaces import Box
 
 _ASSET = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets", "pusher3dof.xml")
@@ -53,7 +53,7 @@ MIN_PUCK_GOAL_DIST = 0.45
 GOAL_Z = -0.14
 
 
-class PusherDR(TaskConditionedEnv, MujocoEnv, EzPickle):
+class PusherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
     """3-DoF planar pusher; task `[puck_frictionloss, puck_damping]` (see the module docstring)."""
 
     metadata = {
@@ -139,15 +139,6 @@ class PusherDR(TaskConditionedEnv, MujocoEnv, EzPickle):
             self.render()
         info = {"goal_dist": goal_dist, "arm_dist": arm_dist, **self._task_info()}
         return self._get_obs(), reward, False, False, info
-
-    def render(self) -> Any:
-        try:
-            return super().render()
-        except Exception as exc:  # pragma: no cover - depends on the machine's OpenGL
-            raise RuntimeError(
-                f"PusherDR could not render with render_mode={self.render_mode!r}; MuJoCo "
-                "rendering needs an OpenGL backend (e.g. MUJOCO_GL=egl or osmesa)"
-            ) from exc
 
     # --- helpers ----------------------------------------------------------------------------
     @property
