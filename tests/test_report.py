@@ -50,3 +50,21 @@ def test_report_table_and_plots(tmp_path):
 def test_report_on_empty_dir_is_a_clear_error(tmp_path):
     with pytest.raises(pdts.InputDataError, match="must contain finished runs"):
         write_report(tmp_path)
+
+
+def test_sweep_labels_sort_naturally_and_get_a_sweep_plot(tmp_path):
+    for value in (10, 2, 0):
+        label = f"pdts__gamma={value}"
+        run = RunDir(tmp_path / label / "seed0")
+        run.start({"benchmark": "sinusoid-v0", "method": "pdts", "seed": 0, "label": label},
+                  resume=False)
+        final = {"iteration": 1, "kind": "eval", "test_mean": 1.0 + value,
+                 "test_cvar0.5": 1.0, "test_cvar0.7": 1.0, "test_cvar0.9": 2.0}
+        run.log(final)
+        run.finish({"benchmark": "sinusoid-v0", "method": "pdts", "label": label, "seed": 0,
+                    "final": final, "final_test_per_task": [1.0, 2.0]})
+    paths = write_report(tmp_path)
+    text = Path(paths["markdown"]).read_text()
+    order = [text.index(f"| pdts__gamma={v} |") for v in (0, 2, 10)]
+    assert order == sorted(order)
+    assert Path(paths["sinusoid-v0_sweep_gamma"]).read_bytes()[:4] == b"\x89PNG"

@@ -71,11 +71,38 @@ def _fmt(mean: float, se: float) -> str:
     return f"{mean:.3f}" if math.isnan(se) else f"{mean:.3f} ± {se:.3f}"
 
 
+def _label_key(label: str) -> tuple:
+    """Natural order: `pdts__gamma=2` before `pdts__gamma=10`."""
+    parts = []
+    for part in label.split("__"):
+        key, _, value = part.partition("=")
+        try:
+            parts.append((key, 0, float(value), ""))
+        except ValueError:
+            parts.append((key, 1, 0.0, value))
+    return tuple(parts)
+
+
 def _groups(runs: list[Run]) -> dict[str, dict[str, list[Run]]]:
     grouped: dict[str, dict[str, list[Run]]] = defaultdict(lambda: defaultdict(list))
-    for run in runs:
+    for run in sorted(runs, key=lambda r: _label_key(r.label)):
         grouped[run.benchmark][run.label].append(run)
     return grouped
+
+
+def _sweeps(by_label: dict[str, list[Run]]) -> dict[str, dict[str, list[tuple[float, str]]]]:
+    """Labels of the form `method__key=number`, grouped as {key: {method: [(value, label)]}}."""
+    sweeps: dict[str, dict[str, list[tuple[float, str]]]] = defaultdict(lambda: defaultdict(list))
+    for label in by_label:
+        parts = label.split("__")
+        if len(parts) != 2 or "=" not in parts[1]:
+            continue
+        key, _, value = parts[1].partition("=")
+        try:
+            sweeps[key][parts[0]].append((float(value), label))
+        except ValueError:
+            continue
+    return sweeps
 
 
 def markdown(runs: list[Run], root: Path) -> str:
@@ -225,6 +252,25 @@ def plot(runs: list[Run], out: Path) -> dict[str, str]:
             paths[f"{slug}_pearson"] = _save(fig, out / f"{slug}_pearson.png")
         else:
             plt.close(fig)
+
+        for key, methods in _sweeps(by_label).items():
+            fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+            for ax, metric, title in zip(axes, ("test_mean", "test_cvar0.9"),
+                                         ("average", "CVaR$_{0.9}$")):
+                for method, points in methods.items():
+                    points = sorted(points)
+                    stats = [mean_se([_metrics_of(r, "final")[metric] for r in by_label[lab]])
+                             for _, lab in points]
+                    xs = [v for v, _ in points]
+                    ax.errorbar(xs, [m for m, _ in stats],
+                                yerr=[0 if math.isnan(e) else e for _, e in stats],
+                                marker="o", capsize=3, label=method)
+                    if min(xs) > 0 and max(xs) / min(xs) > 10:
+                        ax.set_xscale("log", base=2)
+                ax.set(title=f"{bench}: final test {title}", xlabel=key,
+                       ylabel="return" if higher else "MSE")
+                ax.legend(fontsize=7)
+            paths[f"{slug}_sweep_{key}"] = _save(fig, out / f"{slug}_sweep_{key}.png")
 
         ood = [(label, rs) for label, rs in by_label.items() if rs[0].result.get("ood")]
         if ood:
