@@ -184,7 +184,12 @@ def as_completed_refs(ray, refs):
 def run_grid(specs: list[RunSpec], backend: Backend | None = None, *, resume: bool = False,
              show_progress: bool = True) -> list[dict[str, Any]]:
     """Run `specs` on `backend` with a progress bar; finished runs are skipped when resuming."""
+    from pdts.benchmarks.registry import get_benchmark
+
     backend = backend or LocalBackend()
+    for spec in specs:  # bad names and overrides fail here, cleanly, before any worker starts
+        get_benchmark(spec.benchmark).resolve(spec.method, spec.seed, preset=spec.preset,
+                                              overrides=spec.overrides)
     if not resume:
         clash = [s.run_dir for s in specs if (Path(s.run_dir) / "config.json").exists()]
         if clash:
