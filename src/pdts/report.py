@@ -224,9 +224,13 @@ def plot(runs: list[Run], out: Path) -> dict[str, str]:
                        if "selected_task_histogram" in rs[0].result and
                        rs[0].config["method"] in ("mpts", "pdts", "mpts+p", "mpts+d", "erm")]
         if hist_labels:
-            fig, axes = plt.subplots(1, len(hist_labels), figsize=(3.2 * len(hist_labels), 3.2),
+            ncols = min(6, len(hist_labels))
+            nrows = math.ceil(len(hist_labels) / ncols)
+            fig, axes = plt.subplots(nrows, ncols, figsize=(3.2 * ncols, 3.2 * nrows),
                                      squeeze=False)
-            for ax, label in zip(axes[0], hist_labels):
+            for ax in axes.flat[len(hist_labels):]:
+                ax.axis("off")
+            for ax, label in zip(axes.flat, hist_labels):
                 counts = sum(np.asarray(r.result["selected_task_histogram"])[-1]
                              for r in by_label[label])
                 freq = counts / counts.sum()
