@@ -142,7 +142,8 @@ def markdown(runs: list[Run], root: Path) -> str:
 def _timing_table(by_label: dict[str, list[Run]]) -> list[str]:
     """Mean per-run compute split (benchmarks that record `timing` with `*_s` entries)."""
     keys = sorted({k[:-2] for rs in by_label.values() for r in rs
-                   for k in r.result.get("timing", {}) if k.endswith("_s")})
+                   for k in r.result.get("timing", {})
+                   if k.endswith("_s") and not k.endswith("per_s")})  # rates are not times
     if not keys:
         return []
     lines = ["Compute per run (mean over seeds; seconds, and ms per iteration where recorded):", "",
