@@ -113,10 +113,12 @@ def markdown(runs: list[Run], root: Path) -> str:
         for source, title in (("final", "final evaluation"), ("selected", "selected checkpoint")):
             if not any(r.result.get(source) for rs in by_label.values() for r in rs):
                 continue
+            steps = any("env_steps_total" in r.result for rs in by_label.values() for r in rs)
+            extra = " env steps (all / trained) |" if steps else ""
             lines += [f"## {bench}: {title} ({unit})", "",
                       "| method | seeds | " + " | ".join(c.replace("test_", "") for c in COLUMNS)
-                      + " | evaluations |",
-                      "|---" * (len(COLUMNS) + 3) + "|"]
+                      + " | evaluations |" + extra,
+                      "|---" * (len(COLUMNS) + 3 + steps) + "|"]
             cells: dict[str, list[tuple[float, float]]] = {}
             for label, rs in by_label.items():
                 records = [_metrics_of(r, source) for r in rs]
@@ -129,7 +131,12 @@ def markdown(runs: list[Run], root: Path) -> str:
                 row = [f"**{_fmt(*cells[label][i])}**" if best[i] == label else
                        _fmt(*cells[label][i]) for i in range(len(COLUMNS))]
                 evals = np.mean([r.result.get("evaluations", float("nan")) for r in rs])
-                lines.append(f"| {label} | {len(rs)} | " + " | ".join(row) + f" | {evals:.0f} |")
+                line = f"| {label} | {len(rs)} | " + " | ".join(row) + f" | {evals:.0f} |"
+                if steps:
+                    total = np.mean([r.result.get("env_steps_total", np.nan) for r in rs])
+                    trained = np.mean([r.result.get("env_steps_trained", np.nan) for r in rs])
+                    line += f" {total:.0f} / {trained:.0f} |"
+                lines.append(line)
             lines.append("")
         lines += _timing_table(by_label)
     waiting = pending(root)
