@@ -14,6 +14,7 @@ the checkpoint are dropped, so a resumed run's stream equals an uninterrupted on
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -119,18 +120,9 @@ class RunDir:
             handle.flush()
 
     def save_checkpoint(self, state: dict[str, Any]) -> None:
-        path = self.checkpoint_path
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".checkpoint.", suffix=".tmp")
-        os.close(fd)
-        try:
-            torch.save(state, tmp)
-            os.chmod(tmp, FILE_MODE)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        atomic_write_bytes(self.checkpoint_path, buffer.getvalue())
 
     def load_checkpoint(self) -> dict[str, Any] | None:
         if not self.checkpoint_path.exists():
