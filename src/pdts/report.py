@@ -173,20 +173,24 @@ def _metrics_of(run: Run, source: str) -> dict[str, float]:
 
 
 def _curves(runs: list[Run], key: str, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean and s.e. over runs of `key` at the iterations every run logged."""
-    series = []
-    for run in runs:
-        points = {r["iteration"]: r[key] for r in run.metrics if r.get("kind") == kind and key in r}
-        series.append(points)
-    common = sorted(set.intersection(*(set(s) for s in series))) if series else []
-    if not common:
+    """Mean and s.e. over runs of the k-th logged `key`, at the runs' mean k-th iteration.
+
+    Runs are aligned by record order, not exact iteration: RL evaluations fire at the first
+    step past each schedule point, which differs slightly between runs (DRM's kept episodes
+    arrive in bursts).
+    """
+    series = [[(r["iteration"], r[key]) for r in run.metrics
+               if r.get("kind") == kind and key in r] for run in runs]
+    n = min((len(s) for s in series), default=0)
+    if n == 0:
         return np.array([]), np.array([]), np.array([])
-    values = np.array([[s[i] for i in common] for s in series])
+    x = np.array([[s[i][0] for i in range(n)] for s in series], dtype=float).mean(0)
+    values = np.array([[s[i][1] for i in range(n)] for s in series], dtype=float)
     if len(series) > 1:
         se = values.std(0, ddof=1) / math.sqrt(len(series))
     else:
-        se = np.zeros(len(common))
-    return np.array(common), values.mean(0), se
+        se = np.zeros(n)
+    return x, values.mean(0), se
 
 
 def plot(runs: list[Run], out: Path) -> dict[str, str]:
