@@ -181,6 +181,8 @@ def _curves(runs: list[Run], key: str, kind: str) -> tuple[np.ndarray, np.ndarra
     """
     series = [[(r["iteration"], r[key]) for r in run.metrics
                if r.get("kind") == kind and key in r] for run in runs]
+    if len({tuple(i for i, _ in s) for s in series}) > 1 and kind == "train":
+        return _binned([s for s in series if s])
     n = min((len(s) for s in series), default=0)
     if n == 0:
         return np.array([]), np.array([]), np.array([])
@@ -191,6 +193,27 @@ def _curves(runs: list[Run], key: str, kind: str) -> tuple[np.ndarray, np.ndarra
     else:
         se = np.zeros(n)
     return x, values.mean(0), se
+
+
+def _binned(series: list[list[tuple[int, float]]], bins: int = 20
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs that log at different steps (RL diagnostics): per-run means in common bins, then
+    mean and s.e. over the runs that logged in each bin; empty bins are left out."""
+    top = max((s[-1][0] for s in series if s), default=0)
+    edges = np.linspace(0, top, bins + 1)
+    table = np.full((len(series), bins), np.nan)
+    for row, s in zip(table, series):
+        it = np.array([i for i, _ in s], dtype=float)
+        val = np.array([v for _, v in s], dtype=float)
+        which = np.clip(np.searchsorted(edges, it, side="right") - 1, 0, bins - 1)
+        for b in np.unique(which):
+            row[b] = val[which == b].mean()
+    count = np.sum(~np.isnan(table), axis=0)
+    keep = count > 0
+    mean = np.nanmean(table[:, keep], axis=0)
+    std = np.nanstd(table[:, keep], axis=0, ddof=1) if len(series) > 1 else np.zeros(keep.sum())
+    se = np.where(count[keep] > 1, std / np.sqrt(np.maximum(count[keep], 1)), 0.0)
+    return 0.5 * (edges[:-1] + edges[1:])[keep], mean, se
 
 
 def plot(runs: list[Run], out: Path) -> dict[str, str]:
