@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch import Tensor, nn
+from torch.nn.utils import skip_init
 
 from pdts.errors import InputDataError, UnknownNameError, check_choice, check_nonnegative
 from pdts.errors import check_positive_int
@@ -110,7 +111,7 @@ def _mlp(sizes: list[int], generator: torch.Generator, final_relu: bool) -> nn.S
 
 def _linear(n_in: int, n_out: int, generator: torch.Generator) -> nn.Linear:
     # PyTorch's default Linear init, drawn from our own generator instead of the global one
-    layer = nn.Linear(n_in, n_out)
+    layer = skip_init(nn.Linear, n_in, n_out)  # no draw from the global RNG
     nn.init.kaiming_uniform_(layer.weight, a=math.sqrt(5), generator=generator)
     bound = 1.0 / math.sqrt(n_in)
     nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
@@ -130,8 +131,8 @@ class NeuralProcess(nn.Module):
         self.latent_sigma = _linear(h, c.z_dim, generator)
         # the decoder's first layer acts on [tau, z]; it is split so that scoring N candidates
         # under M draws costs N + M first-layer products instead of N * M
-        self.decoder_x = nn.Linear(x_dim, h)
-        self.decoder_z = nn.Linear(c.z_dim, h, bias=False)
+        self.decoder_x = skip_init(nn.Linear, x_dim, h)
+        self.decoder_z = skip_init(nn.Linear, c.z_dim, h, bias=False)
         bound = 1.0 / math.sqrt(x_dim + c.z_dim)  # the init of the unsplit Linear(d + z, h)
         for tensor in (self.decoder_x.weight, self.decoder_x.bias, self.decoder_z.weight):
             nn.init.uniform_(tensor, -bound, bound, generator=generator)
