@@ -68,3 +68,22 @@ def test_sweep_labels_sort_naturally_and_get_a_sweep_plot(tmp_path):
     order = [text.index(f"| pdts__gamma={v} |") for v in (0, 2, 10)]
     assert order == sorted(order)
     assert Path(paths["sinusoid-v0_sweep_gamma"]).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_rl_curves_align_evaluations_and_bin_sparse_diagnostics():
+    from pdts.report import Run, _curves
+
+    def run(evals, train):
+        metrics = [{"iteration": i, "kind": "eval", "test_mean": v} for i, v in evals]
+        metrics += [{"iteration": i, "kind": "train", "pearson": v} for i, v in train]
+        return Run(Path("."), {"method": "pdts"}, {}, metrics)
+
+    # evaluations fire at slightly different steps in each run: aligned by order
+    a = run([(0, 1.0), (100_003, 3.0)], [(10, 0.2), (90_000, 0.6)])
+    b = run([(0, 3.0), (100_011, 5.0)], [(50_000, 0.4)])
+    x, mean, se = _curves([a, b], "test_mean", "eval")
+    assert np.allclose(x, [0, 100_007]) and np.allclose(mean, [2.0, 4.0])
+    assert np.allclose(se, [1.0, 1.0])
+    # sparse diagnostics at different steps: averaged in common bins, empty bins left out
+    x, mean, _ = _curves([a, b], "pearson", "train")
+    assert len(x) == 3 and np.allclose(sorted(mean), [0.2, 0.4, 0.6])
