@@ -211,8 +211,11 @@ def _binned(series: list[list[tuple[int, float]]], bins: int = 20
     count = np.sum(~np.isnan(table), axis=0)
     keep = count > 0
     mean = np.nanmean(table[:, keep], axis=0)
-    std = np.nanstd(table[:, keep], axis=0, ddof=1) if len(series) > 1 else np.zeros(keep.sum())
-    se = np.where(count[keep] > 1, std / np.sqrt(np.maximum(count[keep], 1)), 0.0)
+    se = np.zeros(keep.sum())
+    for j, column in enumerate(table[:, keep].T):  # s.e. only where >= 2 runs logged
+        values = column[~np.isnan(column)]
+        if values.size > 1:
+            se[j] = values.std(ddof=1) / math.sqrt(values.size)
     return 0.5 * (edges[:-1] + edges[1:])[keep], mean, se
 
 
