@@ -127,6 +127,7 @@ class _Run:
         self.hist = np.zeros((2, bins, bins))  # selected tasks in (a, b): first / second half
         self.timers = {"maml": 0.0, "sampler": 0.0, "eval": 0.0}
         self.best: dict[str, Any] | None = None
+        self.last_test: list[float] = []  # per-task test MSE of the latest evaluation
         self.window: dict[str, list[float]] = {"loss": [], "pearson": []}
         if checkpoint is not None:
             self._restore(checkpoint)
@@ -137,7 +138,7 @@ class _Run:
             "iteration": self.iteration, "net": self.net.state_dict(),
             "optimizer": self.optimizer.state_dict(), "sampler": self.sampler.state_dict(),
             "data_gen": self.data_gen.get_state(), "hist": self.hist.copy(),
-            "timers": dict(self.timers), "best": self.best,
+            "timers": dict(self.timers), "best": self.best, "last_test": list(self.last_test),
             "window": {k: list(v) for k, v in self.window.items()},
         }
 
@@ -148,6 +149,7 @@ class _Run:
         self.sampler.load_state_dict(state["sampler"])
         self.data_gen.set_state(state["data_gen"])
         self.hist, self.timers, self.best = state["hist"], state["timers"], state["best"]
+        self.last_test = list(state.get("last_test", []))
         self.window = {k: list(v) for k, v in state["window"].items()}
 
     # ---------------------------------------------------------------- loop
@@ -212,6 +214,7 @@ class _Run:
         if self.val_set is not None:
             record.update(summarise(evaluate_mse(self.maml, self.val_set, **kwargs), "val"))
         self.timers["eval"] += time.perf_counter() - t0
+        self.last_test = test.tolist()
         self.run_dir.log(record)
         # model selection: validation set if there is one, else (the authors) the test set
         source = "val" if self.val_set is not None else "test"
@@ -223,13 +226,11 @@ class _Run:
     def _finish(self) -> dict[str, Any]:
         final = self.run_dir.read_metrics()
         last_eval = [r for r in final if r.get("kind") == "eval"][-1]
-        test = evaluate_mse(self.maml, self.test_set, steps=self.cfg["eval_steps"],
-                            lr=self.cfg["eval_lr"], n_points=self.cfg["eval_points"])
         n = max(1, self.cfg["iterations"])
         result = {
             "benchmark": self.cfg["benchmark"], "method": self.cfg["method"],
             "label": self.cfg.get("label", self.cfg["method"]), "seed": self.cfg["seed"],
-            "final": last_eval, "final_test_per_task": test.tolist(),
+            "final": last_eval, "final_test_per_task": self.last_test,
             "selected": self.best, "evaluations": self.sampler.num_evaluations,
             "iterations": self.cfg["iterations"],
             "timing": {**{f"{k}_s": v for k, v in self.timers.items()},
