@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Regenerates every sinusoid figure in docs/results/sinusoid.md (2-core machine: ~1.5 h).
-# Usage: bash benchmarks/sinusoid.sh [main|gamma|pool|report]...   (default: all, in order)
+# Regenerates every sinusoid figure in docs/results/sinusoid.md (2-core machine: about 1 h).
+# Usage: bash benchmarks/sinusoid.sh [main|gamma|gamma-full|pool|report]...   (default: all, in order)
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
 OUT=${OUT:-runs}
-steps=${*:-main gamma pool report}
+steps=${*:-main gamma gamma-full pool report}
 for step in $steps; do
   case $step in
     main)   # full protocol: 7 methods x 5 seeds x 20000 iterations
@@ -13,11 +13,14 @@ for step in $steps; do
     gamma)  # App. D ablation: diversity weight (reduced budget: 5000 iterations, 3 seeds)
       pdts grid sinusoid --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2,5,10 \
         --set iterations=5000 --out "$OUT/sinusoid-gamma" --resume ;;
+    gamma-full)  # the gamma ablation at the full protocol (20000 iterations, 3 seeds)
+      pdts grid sinusoid --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2,5,10 \
+        --out "$OUT/sinusoid-gamma-full" --resume ;;
     pool)   # App. D ablation: pool size B_hat = 2B..64B for MPTS and PDTS (same budget)
       pdts grid sinusoid --methods mpts pdts --seeds 0 1 2 --sweep pool_size=32,64,128,256,512,1024 \
         --set iterations=5000 --out "$OUT/sinusoid-pool" --resume ;;
     report)
-      for d in main gamma pool; do pdts report "$OUT/sinusoid-$d" > /dev/null; done ;;
-    *) echo "unknown step $step (main|gamma|pool|report)"; exit 2 ;;
+      for d in main gamma gamma-full pool; do pdts report "$OUT/sinusoid-$d" > /dev/null; done ;;
+    *) echo "unknown step $step (main|gamma|gamma-full|pool|report)"; exit 2 ;;
   esac
 done
