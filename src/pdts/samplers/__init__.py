@@ -3,7 +3,10 @@
 from pdts.samplers.base import TaskSampler
 from pdts.samplers.baselines import DRM, ERM, GDRM
 from pdts.samplers.model_based import MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP
-from pdts.samplers.registry import available_samplers, make_sampler, sampler_settings
+from pdts.samplers.registry import (
+    MethodInfo, available_samplers, make_sampler, method_info, sampler_settings,
+)
 
 __all__ = ["DRM", "ERM", "GDRM", "MPTS", "PDTS", "ModelBasedSampler", "MPTSPlusD", "MPTSPlusP",
-           "TaskSampler", "available_samplers", "make_sampler", "sampler_settings"]
+           "MethodInfo", "TaskSampler", "available_samplers", "make_sampler", "method_info",
+           "sampler_settings"]

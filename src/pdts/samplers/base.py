@@ -39,6 +39,11 @@ class TaskSampler(ABC):
     """
 
     name: ClassVar[str]
+    #: whether `update` can return weights other than all ones (DRM, GDRM); integrations use it
+    #: to decide whether weights must reach the learner
+    returns_weights: ClassVar[bool] = False
+    #: whether the sampler trains a risk model on the batches it is given (MPTS, PDTS, ...)
+    trains_risk_model: ClassVar[bool] = False
 
     def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None) -> None:
         if not isinstance(space, TaskSpace):

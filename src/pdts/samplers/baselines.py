@@ -37,6 +37,7 @@ class DRM(TaskSampler):
     """
 
     name = "drm"
+    returns_weights = True
 
     def __init__(
         self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None, alpha: float = 0.5
@@ -70,6 +71,7 @@ class GDRM(TaskSampler):
     """
 
     name = "gdrm"
+    returns_weights = True
 
     def __init__(
         self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None, eta: float = 1.0

@@ -56,6 +56,7 @@ class ModelBasedSampler(TaskSampler):
     """
 
     name = "model_based"
+    trains_risk_model = True
 
     def __init__(
         self,

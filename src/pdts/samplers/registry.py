@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+from dataclasses import dataclass
 from typing import Any
 
 from pdts.errors import UnknownNameError
@@ -16,6 +17,22 @@ from pdts.spaces import TaskSpace
 SAMPLERS: dict[str, type[TaskSampler]] = {
     cls.name: cls for cls in (ERM, DRM, GDRM, MPTS, PDTS, MPTSPlusP, MPTSPlusD)
 }
+
+
+@dataclass(frozen=True)
+class MethodInfo:
+    """What a registered method is, declared once by its class."""
+
+    name: str
+    cls: type[TaskSampler]
+    returns_weights: bool
+    trains_risk_model: bool
+
+
+def method_info(name: str) -> MethodInfo:
+    """The declaration of the sampler registered as `name`."""
+    cls = _lookup(name)
+    return MethodInfo(name, cls, cls.returns_weights, cls.trains_risk_model)
 
 
 def available_samplers() -> list[str]:
@@ -66,5 +83,5 @@ def _lookup(name: str) -> type[TaskSampler]:
     return SAMPLERS[name]
 
 
-__all__ = ["SAMPLERS", "available_samplers", "make_sampler", "sampler_settings",
+__all__ = ["SAMPLERS", "MethodInfo", "available_samplers", "method_info", "make_sampler", "sampler_settings",
            "ModelBasedSampler", "RiskLearnerConfig"]
