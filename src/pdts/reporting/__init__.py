@@ -1,5 +1,10 @@
-"""`pdts report DIR`: aggregate finished runs into markdown tables and PNG plots."""
+"""`pdts report DIR`: aggregate finished runs into markdown tables and PNG plots.
 
-from pdts.report import write_report
+Everything benchmark-specific (metric name and direction, budget unit, axis names, histogram
+extent, OOD sweep) comes from the `metadata` block of each run's `result.json`.
+"""
 
-__all__ = ["write_report"]
+from pdts.reporting.load import ReportWarning, Run, load_runs
+from pdts.reporting.report import write_report
+
+__all__ = ["ReportWarning", "Run", "load_runs", "write_report"]

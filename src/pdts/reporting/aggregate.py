@@ -1,0 +1,285 @@
+"""Numbers over seeds: mean ± standard error, bootstrap intervals, the IQM, learning curves.
+
+Runs are grouped by (benchmark, label). A table cell is the mean over seeds ± the standard error
+(sample std / sqrt(n)), plus percentile confidence intervals from a stratified bootstrap of the
+mean and of the interquartile mean (IQM, the mean of the middle 50%), the estimators that rliable
+(Agarwal et al., 2021, "Deep RL at the edge of the statistical precipice") recommends for few
+seeds. Every interval is seeded, so a report is reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from pdts.errors import MissingDependencyError
+from pdts.reporting.load import ReportWarning, Run
+from pdts.reporting.schema import record
+from pdts.seeding import numpy_rng, seed_sequence
+
+RESAMPLES = 2000
+CONFIDENCE = 0.95
+BOOTSTRAP_SEED = 0
+
+Groups = dict[str, dict[str, list[Run]]]  # benchmark -> label -> runs (one per seed)
+
+
+def mean_se(values: Any) -> tuple[float, float]:
+    """Mean and standard error of the mean; the error is NaN for a single value."""
+    array = np.asarray(values, dtype=float)
+    se = float(array.std(ddof=1) / math.sqrt(array.size)) if array.size > 1 else float("nan")
+    return float(array.mean()), se
+
+
+def iqm(values: Any, axis: int = -1) -> Any:
+    """Interquartile mean: drop `floor(n / 4)` values at each end, average the rest."""
+    ordered = np.sort(np.asarray(values, dtype=float), axis=axis)
+    n = ordered.shape[axis]
+    cut = n // 4
+    return np.take(ordered, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
+
+
+def stratified_bootstrap_ci(scores: Any, statistic: Callable[..., Any], *,
+                            resamples: int = RESAMPLES, confidence: float = CONFIDENCE,
+                            seed: int = BOOTSTRAP_SEED) -> tuple[float, float]:
+    """Percentile interval of `statistic` over bootstrap resamples of `scores`.
+
+    Args:
+        scores: `runs x strata` (a 1-d array is one stratum). Each resample redraws, with
+            replacement, the runs of every stratum separately, then applies `statistic` to all
+            redrawn values together, so every stratum keeps its weight (rliable's
+            `StratifiedBootstrap`).
+        statistic: maps an `resamples x values` array to one value per row (`axis=-1`).
+
+    Returns:
+        (low, high); NaNs when there are fewer than two runs.
+    """
+    matrix = np.asarray(scores, dtype=float)
+    if matrix.ndim == 1:
+        matrix = matrix[:, None]
+    runs, strata = matrix.shape
+    if runs < 2:
+        return float("nan"), float("nan")
+    rng = numpy_rng(seed_sequence(seed))
+    rows = rng.integers(0, runs, size=(resamples, runs, strata))
+    drawn = np.take_along_axis(matrix[None], rows, axis=1).reshape(resamples, runs * strata)
+    stats = statistic(drawn, axis=-1)
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(stats, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One metric of one group: n seeds, mean ± s.e., and the bootstrap intervals."""
+
+    n: int
+    mean: float
+    se: float
+    ci: tuple[float, float]
+    iqm: float
+    iqm_ci: tuple[float, float]
+
+
+def summarise(values: Any, *, resamples: int = RESAMPLES, confidence: float = CONFIDENCE,
+              seed: int = BOOTSTRAP_SEED) -> Cell:
+    array = np.asarray(values, dtype=float)
+    mean, se = mean_se(array)
+    options = dict(resamples=resamples, confidence=confidence, seed=seed)
+    return Cell(array.size, mean, se, stratified_bootstrap_ci(array, np.mean, **options),
+                float(iqm(array)), stratified_bootstrap_ci(array, iqm, **options))
+
+
+def natural_key(label: str) -> tuple:
+    """Natural order of labels: `pdts__gamma=2` before `pdts__gamma=10`."""
+    parts = []
+    for part in label.split("__"):
+        key, _, value = part.partition("=")
+        try:
+            parts.append((key, 0, float(value), ""))
+        except ValueError:
+            parts.append((key, 1, 0.0, value))
+    return tuple(parts)
+
+
+def group_runs(runs: list[Run]) -> Groups:
+    grouped: Groups = defaultdict(lambda: defaultdict(list))
+    for run in sorted(runs, key=lambda r: (r.benchmark, natural_key(r.label), r.path)):
+        grouped[run.benchmark][run.label].append(run)
+    return {bench: dict(by_label) for bench, by_label in grouped.items()}
+
+
+def _alpha(column: str) -> float:
+    return float(column.rsplit("cvar", 1)[1])
+
+
+def metric_columns(runs: list[Run], source: str = "final") -> list[str]:
+    """`<split>_mean` and every `<split>_cvar<alpha>` that all runs' `source` records share."""
+    split = runs[0].meta.metric.split
+    pattern = re.compile(rf"{re.escape(split)}_(mean|cvar\d*\.?\d+)$")
+    keys = [{k for k in (record(r.result, source) or {}) if pattern.match(k)} for r in runs]
+    shared = set.intersection(*keys) if keys else set()
+    if shared != set.union(*keys):
+        warnings.warn(f"runs of {runs[0].benchmark} logged different metrics in their {source} "
+                      f"evaluation; only the shared ones are tabled: {sorted(shared)}",
+                      ReportWarning, stacklevel=2)
+    cvars = sorted((k for k in shared if "cvar" in k), key=_alpha)
+    return ([f"{split}_mean"] if f"{split}_mean" in shared else []) + cvars
+
+
+def worst_tail(columns: list[str]) -> str | None:
+    """The CVaR column of the largest alpha (the worst tail), if any."""
+    cvars = [c for c in columns if "cvar" in c]
+    return max(cvars, key=_alpha) if cvars else None
+
+
+def table(by_label: dict[str, list[Run]], source: str, columns: list[str],
+          **bootstrap: Any) -> dict[str, dict[str, Cell]]:
+    """label -> column -> Cell, over the runs of each label that have a `source` record."""
+    cells: dict[str, dict[str, Cell]] = {}
+    for label, runs in by_label.items():
+        records = [rec for rec in (record(r.result, source) for r in runs) if rec]
+        if records:
+            cells[label] = {c: summarise([rec[c] for rec in records], **bootstrap)
+                            for c in columns}
+    return cells
+
+
+def frame(runs: list[Run], source: str = "final") -> Any:
+    """A tidy pandas DataFrame: one row per run, its identity and every numeric metric."""
+    try:
+        import pandas as pd
+    except ImportError as exc:
+        raise MissingDependencyError("`frame` needs pandas: pip install pandas") from exc
+    rows = []
+    for run in runs:
+        metrics = record(run.result, source) or {}
+        rows.append({"benchmark": run.benchmark, "label": run.label, "method": run.method,
+                     "seed": run.result.get("seed"), "path": str(run.path),
+                     "evaluations": run.result.get("evaluations"),
+                     "budget": run.result.get("budget"),
+                     **{k: v for k, v in metrics.items()
+                        if isinstance(v, (int, float)) and not isinstance(v, bool)}})
+    return pd.DataFrame(rows)
+
+
+def sweeps(labels: list[str]) -> dict[str, dict[str, list[tuple[float, str]]]]:
+    """Grid labels `method__key=value[__key2=value2]` as {key: {series: [(value, label)]}}.
+
+    A series is the label without `key`'s part, so a two-key grid gives one line per value of
+    the other key. Keys with fewer than two numeric values are not sweeps.
+    """
+    found: dict[str, dict[str, list[tuple[float, str]]]] = defaultdict(lambda: defaultdict(list))
+    for label in labels:
+        parts = label.split("__")
+        for i, part in enumerate(parts[1:], start=1):
+            key, sep, value = part.partition("=")
+            try:
+                number = float(value)
+            except ValueError:
+                continue
+            if sep:
+                found[key]["__".join(parts[:i] + parts[i + 1:])].append((number, label))
+    return {key: {s: sorted(points) for s, points in series.items()}
+            for key, series in found.items()
+            if len({v for points in series.values() for v, _ in points}) > 1}
+
+
+@dataclass(frozen=True)
+class Curve:
+    x: np.ndarray
+    mean: np.ndarray
+    se: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.x.size)
+
+
+def _series(runs: list[Run], key: str, kind: str) -> list[list[tuple[float, float]]]:
+    return [s for s in ([(r["iteration"], r[key]) for r in run.metrics
+                         if r.get("kind") == kind and key in r and "iteration" in r]
+                        for run in runs) if s]
+
+
+def curve(runs: list[Run], key: str, kind: str = "eval") -> Curve:
+    """Mean and s.e. over runs of `key` in their `kind` records.
+
+    Evaluations are aligned by order, at the runs' mean k-th iteration: RL evaluations fire at
+    the first step past each schedule point, which differs slightly between runs. Diagnostics
+    ("train" records) that runs log at different steps are averaged in common bins instead.
+    Runs without records of `key` are left out (load warned about them).
+    """
+    series = _series(runs, key, kind)
+    if kind == "train" and len({tuple(i for i, _ in s) for s in series}) > 1:
+        return binned_curve(series)
+    n = min((len(s) for s in series), default=0)
+    if n == 0:
+        return Curve(np.array([]), np.array([]), np.array([]))
+    x = np.array([[s[i][0] for i in range(n)] for s in series], dtype=float).mean(0)
+    values = np.array([[s[i][1] for i in range(n)] for s in series], dtype=float)
+    se = values.std(0, ddof=1) / math.sqrt(len(series)) if len(series) > 1 else np.zeros(n)
+    return Curve(x, values.mean(0), se)
+
+
+def binned_curve(series: list[list[tuple[float, float]]], bins: int = 20) -> Curve:
+    """Per-run means in `bins` equal bins up to the last step, then mean and s.e. over the runs
+    that logged in each bin (s.e. 0 where only one did); empty bins are left out."""
+    top = max(s[-1][0] for s in series)
+    edges = np.linspace(0, top, bins + 1)
+    table_ = np.full((len(series), bins), np.nan)
+    for row, s in zip(table_, series):
+        steps = np.array([i for i, _ in s], dtype=float)
+        values = np.array([v for _, v in s], dtype=float)
+        which = np.clip(np.searchsorted(edges, steps, side="right") - 1, 0, bins - 1)
+        for b in np.unique(which):
+            row[b] = values[which == b].mean()
+    keep = np.any(~np.isnan(table_), axis=0)
+    means, errors = [], []
+    for column in table_[:, keep].T:
+        mean, se = mean_se(column[~np.isnan(column)])
+        means.append(mean)
+        errors.append(0.0 if math.isnan(se) else se)
+    return Curve(0.5 * (edges[:-1] + edges[1:])[keep], np.array(means), np.array(errors))
+
+
+def check_groups(groups: Groups) -> None:
+    """Warn where one group's runs are not comparable point by point."""
+    for bench, by_label in groups.items():
+        directions = {r.meta.metric.higher_is_better for rs in by_label.values() for r in rs}
+        if len(directions) > 1:
+            warnings.warn(f"runs of {bench} disagree on whether higher is better; the first "
+                          "run's direction is used for bold and CVaR", ReportWarning,
+                          stacklevel=2)
+        for label, runs in by_label.items():
+            problem = _schedule_mismatch(runs)
+            if problem:
+                warnings.warn(f"{bench} / {label}: runs logged different evaluation points "
+                              f"({problem}); curves are aligned by evaluation order and cut to "
+                              "the shortest run", ReportWarning, stacklevel=2)
+
+
+def _schedule_mismatch(runs: list[Run]) -> str | None:
+    schedules = [[r["iteration"] for r in run.metrics
+                  if r.get("kind") == "eval" and "iteration" in r] for run in runs]
+    schedules = [s for s in schedules if s]
+    if len(schedules) < 2:
+        return None
+    counts = sorted({len(s) for s in schedules})
+    if len(counts) > 1:
+        return f"{counts[0]} to {counts[-1]} evaluations"
+    steps = np.array(schedules, dtype=float)
+    spacing = np.diff(steps.mean(0))
+    # RL evaluations fire a few steps past the schedule point; a tenth of the spacing tolerates
+    # that and still catches two different schedules
+    tolerance = 0.1 * float(np.min(spacing)) if spacing.size else 0.0
+    spread = steps.max(0) - steps.min(0)
+    if np.any(spread > tolerance):
+        k = int(np.argmax(spread))
+        return f"evaluation {k + 1} at iteration {steps[:, k].min():g} to {steps[:, k].max():g}"
+    return None

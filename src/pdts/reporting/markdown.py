@@ -1,0 +1,134 @@
+"""The markdown report: per benchmark, tables of the final and the selected evaluation, the
+bootstrap intervals, and the compute per run; bold marks the best value in each column in the
+metric's own direction."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdts.reporting.aggregate import Cell, Groups, metric_columns, table
+from pdts.reporting.load import Run
+from pdts.reporting.schema import record
+
+SOURCES = (("final", "final evaluation"), ("selected", "selected checkpoint"))
+
+
+def render(root: Path, groups: Groups, waiting: list[Path], **bootstrap: Any) -> str:
+    """The whole report; `bootstrap` holds `resamples`, `confidence` and `seed`."""
+    lines = [f"# Report: {root}", ""]
+    for bench, by_label in groups.items():
+        runs = [r for rs in by_label.values() for r in rs]
+        metric = runs[0].meta.metric
+        for source, title in SOURCES:
+            with_source = [r for r in runs if record(r.result, source)]
+            if not with_source:
+                continue
+            columns = metric_columns(with_source, source)
+            cells = table(by_label, source, columns, **bootstrap)
+            heading = f"## {bench}: {title} ({metric.name}, {metric.direction})"
+            lines += [heading, ""] + _means(cells, columns, by_label, metric.higher_is_better)
+            if any(cell.n > 1 for row in cells.values() for cell in row.values()):
+                lines += _intervals(cells, columns, metric.higher_is_better, **bootstrap)
+        lines += timing(by_label)
+    if waiting:
+        lines += [f"{len(waiting)} run(s) not finished (not in the table): "
+                  + ", ".join(str(p.relative_to(root)) for p in waiting[:10])
+                  + (", ..." if len(waiting) > 10 else ""), ""]
+    return "\n".join(lines)
+
+
+def _short(column: str) -> str:
+    return column.split("_", 1)[1]
+
+
+def _best(cells: dict[str, dict[str, Cell]], column: str, higher: bool, attr: str) -> float:
+    values = [getattr(row[column], attr) for row in cells.values()]
+    return max(values) if higher else min(values)
+
+
+def _bold(text: str, value: float, best: float) -> str:
+    return f"**{text}**" if value == best else text
+
+
+def _means(cells: dict[str, dict[str, Cell]], columns: list[str],
+           by_label: dict[str, list[Run]], higher: bool) -> list[str]:
+    units = {r.meta.budget_unit for rs in by_label.values() for r in rs}
+    budget = any("budget" in r.result for rs in by_label.values() for r in rs)
+    header = ["method", "seeds", *map(_short, columns), "evaluations"]
+    if budget:
+        header.append(f"budget ({' / '.join(sorted(units))})")
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    best = {c: _best(cells, c, higher, "mean") for c in columns}
+    for label, row in cells.items():
+        runs = by_label[label]
+        n = max(cell.n for cell in row.values()) if row else len(runs)
+        values = [_bold(_mean_se(row[c]), row[c].mean, best[c]) for c in columns]
+        values.append(_average(r.result.get("evaluations") for r in runs))
+        if budget:
+            values.append(_average(r.result.get("budget") for r in runs))
+        lines.append(f"| {label} | {n} | " + " | ".join(values) + " |")
+    return lines + [""]
+
+
+def _intervals(cells: dict[str, dict[str, Cell]], columns: list[str], higher: bool, *,
+               resamples: int, confidence: float, seed: int) -> list[str]:
+    level = f"{100 * confidence:g}%"
+    lines = [f"{level} stratified-bootstrap intervals over seeds ({resamples} resamples, seed "
+             f"{seed}): of the mean, then the interquartile mean (IQM) and its interval; blank "
+             "for a single seed.", "",
+             "| method | " + " | ".join(f"{_short(c)} CI" for c in columns) + " | "
+             + " | ".join(f"{_short(c)} IQM [CI]" for c in columns) + " |",
+             "|---" * (2 * len(columns) + 1) + "|"]
+    best_mean = {c: _best(cells, c, higher, "mean") for c in columns}
+    best_iqm = {c: _best(cells, c, higher, "iqm") for c in columns}
+    for label, row in cells.items():
+        means = [_bold(_interval(row[c].ci), row[c].mean, best_mean[c]) if row[c].n > 1 else ""
+                 for c in columns]
+        iqms = [_bold(f"{row[c].iqm:.3f} {_interval(row[c].iqm_ci)}", row[c].iqm, best_iqm[c])
+                if row[c].n > 1 else "" for c in columns]
+        lines.append(f"| {label} | " + " | ".join(means + iqms) + " |")
+    return lines + [""]
+
+
+def _mean_se(cell: Cell) -> str:
+    return f"{cell.mean:.3f}" if math.isnan(cell.se) else f"{cell.mean:.3f} ± {cell.se:.3f}"
+
+
+def _interval(bounds: tuple[float, float]) -> str:
+    return f"[{bounds[0]:.3f}, {bounds[1]:.3f}]"
+
+
+def _average(values: Any) -> str:
+    present = [float(v) for v in values if isinstance(v, (int, float))]
+    return f"{np.mean(present):.0f}" if present else ""
+
+
+def timing(by_label: dict[str, list[Run]]) -> list[str]:
+    """Mean per-run compute split, from each result's `timing` entries ending in `_s`."""
+    keys = sorted({k[:-2] for rs in by_label.values() for r in rs
+                   for k, v in (r.result.get("timing") or {}).items()
+                   if k.endswith("_s") and not k.endswith("per_s")  # rates are not times
+                   and isinstance(v, (int, float))})
+    if not keys:
+        return []
+    lines = ["Compute per run (mean over seeds; seconds, and ms per iteration where recorded):",
+             "", "| method | " + " | ".join(keys) + " | total |", "|---" * (len(keys) + 2) + "|"]
+    for label, runs in by_label.items():
+        cells, total = [], 0.0
+        for key in keys:
+            secs = [(r.result.get("timing") or {}).get(f"{key}_s") for r in runs]
+            secs = [s for s in secs if isinstance(s, (int, float))]
+            if not secs:
+                cells.append("")
+                continue
+            sec = float(np.mean(secs))
+            per = [(r.result.get("timing") or {}).get(f"{key}_ms_per_iteration") for r in runs]
+            total += sec
+            cells.append(f"{sec:.1f} s" + (f" ({np.mean(per):.2f} ms/it)" if None not in per
+                                            else ""))
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {total:.1f} s |")
+    return lines + [""]

@@ -1,0 +1,53 @@
+"""`write_report`: load the finished runs below a directory, write `report.md` and the plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pdts.errors import InputDataError
+from pdts.reporting.aggregate import (
+    BOOTSTRAP_SEED, CONFIDENCE, RESAMPLES, check_groups, group_runs,
+)
+from pdts.reporting.load import load_runs, pending
+from pdts.reporting.markdown import render
+from pdts.runs import atomic_write_bytes
+
+
+def write_report(root: str | Path, *, out: str | Path | None = None, plots: bool = True,
+                 resamples: int = RESAMPLES, confidence: float = CONFIDENCE,
+                 seed: int = BOOTSTRAP_SEED) -> dict[str, str]:
+    """Write `report.md` (and PNG plots) for the runs below `root`; returns the written paths.
+
+    Args:
+        out: where to write (default `root`).
+        plots: also write the figures (needs matplotlib).
+        resamples, confidence, seed: of the bootstrap intervals in the tables.
+
+    Raises:
+        InputDataError: if `root` holds no finished run, or a run's config/result is damaged.
+
+    Warns:
+        ReportWarning: for runs whose metrics are missing, empty or cut short, and groups whose
+            runs are not comparable point by point.
+    """
+    root = Path(root)
+    runs = load_runs(root)
+    if not runs:
+        raise InputDataError(
+            f"`dir` must contain finished runs (result.json); found none in {root}")
+    out = Path(out) if out is not None else root
+    groups = group_runs(runs)
+    check_groups(groups)
+    paths: dict[str, str] = {}
+    if plots:
+        from pdts.reporting.plots import plot_benchmark
+
+        for bench, by_label in groups.items():
+            paths.update(plot_benchmark(bench, by_label, out))
+    text = render(root, groups, pending(root), resamples=resamples, confidence=confidence,
+                  seed=seed)
+    if paths:
+        text += "\n" + "\n".join(f"![{name}]({Path(p).name})" for name, p in paths.items()) + "\n"
+    report_path = out / "report.md"
+    atomic_write_bytes(report_path, text.encode())
+    return {"markdown": str(report_path), **paths}
