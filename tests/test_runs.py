@@ -1,10 +1,19 @@
+"""The run store: atomic files, one writer per folder, checkpoints tied to their config."""
+
 import json
+import os
+import signal
 import stat
+import subprocess
+import sys
 
 import pytest
+import torch
 
 import pdts
-from pdts.runs import FILE_MODE, RunDir, atomic_write_json
+from pdts.runs import (
+    FILE_MODE, RunDir, RunLockedError, RunStoreError, atomic_write_json, config_diff, config_hash,
+)
 
 
 def test_atomic_write_replaces_whole_file_and_is_readable(tmp_path):
@@ -16,26 +25,159 @@ def test_atomic_write_replaces_whole_file_and_is_readable(tmp_path):
     assert stat.S_IMODE(path.stat().st_mode) == FILE_MODE  # not mkstemp's owner-only 0600
 
 
-def test_start_refuses_silent_overwrite_and_mismatched_resume(tmp_path):
+def test_start_refuses_silent_overwrite_and_names_the_nested_key_that_differs(tmp_path):
     run = RunDir(tmp_path / "r")
-    assert run.start({"a": 1}, resume=False) is None
+    config = {"a": 1, "sampler": {"gamma": 1.0, "pool_size": 512}}
+    assert run.start(config, resume=False) is None
+    run.close()
     with pytest.raises(pdts.InputDataError, match="already holds a run"):
-        run.start({"a": 1}, resume=False)
-    with pytest.raises(pdts.InputDataError, match=r"differs in \['a'\]"):
-        run.start({"a": 2}, resume=True)
+        RunDir(run.path).start(config, resume=False)
+    changed = {"a": 1, "sampler": {"gamma": 2.0, "pool_size": 512}}
+    with pytest.raises(pdts.InputDataError,
+                       match=r"differs in sampler\.gamma \(stored 1\.0, given 2\.0\)"):
+        RunDir(run.path).start(changed, resume=True)
+    assert config_diff(config, {"a": 1, "sampler": {"gamma": 1.0}}) == [
+        ("sampler.pool_size", 512, "<absent>")]
 
 
-def test_resume_drops_metrics_newer_than_the_checkpoint_and_torn_lines(tmp_path):
+def test_resume_keeps_exactly_what_was_logged_before_the_checkpoint(tmp_path):
+    run = RunDir(tmp_path / "r")
+    run.start({"a": 1}, resume=False)
+    for it in (0, 1, 2):
+        run.log({"iteration": it})
+    run.save_checkpoint({"iteration": 2, "x": [1, 2]})
+    before = run.metrics_path.read_bytes()
+    run.log({"iteration": 3})
+    with open(run.metrics_path, "a") as handle:
+        handle.write('{"iteration": 4, "trunc')  # a crash mid-write
+    run.close()
+    resumed = RunDir(run.path)
+    assert resumed.start({"a": 1}, resume=True) == {"iteration": 2, "x": [1, 2]}
+    assert resumed.metrics_path.read_bytes() == before
+    assert not resumed.finished
+    resumed.finish({"done": True})
+    assert resumed.finished and resumed.read_result() == {"done": True}
+
+
+def test_resume_without_a_checkpoint_starts_the_metrics_over(tmp_path):
+    # killed after the iteration-0 evaluation was logged but before the first checkpoint: the
+    # resumed run evaluates iteration 0 again, so the old record must go
+    run = RunDir(tmp_path / "r")
+    run.start({"a": 1}, resume=False)
+    run.log({"iteration": 0, "kind": "eval"})
+    run.close()
+    resumed = RunDir(run.path)
+    assert resumed.start({"a": 1}, resume=True) is None
+    assert resumed.read_metrics() == []
+
+
+def test_a_second_writer_is_refused_with_the_holders_pid(tmp_path):
+    first = RunDir(tmp_path / "r")
+    first.start({"a": 1}, resume=False)
+    with pytest.raises(RunLockedError, match=rf"`{tmp_path / 'r'}` is being written by another "
+                                             rf"writer \(pid {os.getpid()}\)"):
+        RunDir(first.path).start({"a": 1}, resume=True)
+    first.close()
+    with RunDir(first.path) as second:
+        assert second.start({"a": 1}, resume=True) is None
+
+
+def test_the_lock_dies_with_a_killed_writer(tmp_path):
+    code = ("import sys, time; from pdts.runs import RunDir; "
+            "run = RunDir(sys.argv[1]); run.start({'a': 1}, resume=False); print('locked', flush=True); "
+            "time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "r")],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "locked"
+        with pytest.raises(RunLockedError, match=rf"pid {proc.pid}\)"):
+            RunDir(tmp_path / "r").start({"a": 1}, resume=True)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    with RunDir(tmp_path / "r") as run:
+        assert run.start({"a": 1}, resume=True) is None
+
+
+def test_checkpoint_is_refused_for_another_config_even_without_config_json(tmp_path):
+    run = RunDir(tmp_path / "r")
+    run.start({"gamma": 1.0}, resume=False)
+    run.log({"iteration": 0})
+    run.save_checkpoint({"iteration": 0})
+    run.close()
+    stored = torch.load(run.checkpoint_path, weights_only=False)
+    assert stored["config_hash"] == config_hash({"gamma": 1.0})
+    run.config_path.unlink()
+    with pytest.raises(pdts.InputDataError,
+                       match=rf"`{run.checkpoint_path}` must belong to the configuration"):
+        RunDir(run.path).start({"gamma": 2.0}, resume=True)
+    assert not run.started  # nothing was written for the refused config
+    with RunDir(run.path) as again:  # the matching config continues and config.json comes back
+        assert again.start({"gamma": 1.0}, resume=True) == {"iteration": 0}
+        assert again.read_config() == {"gamma": 1.0}
+
+
+def test_an_older_checkpoint_without_hash_resumes_only_with_its_config(tmp_path):
     run = RunDir(tmp_path / "r")
     run.start({"a": 1}, resume=False)
     for it in (1, 2, 3):
         run.log({"iteration": it})
-    run.save_checkpoint({"iteration": 2, "x": [1, 2]})
-    with open(run.metrics_path, "a") as handle:
-        handle.write('{"iteration": 4, "trunc')  # a crash mid-write
-    checkpoint = run.start({"a": 1}, resume=True)
-    assert checkpoint == {"iteration": 2, "x": [1, 2]}
-    assert [r["iteration"] for r in run.read_metrics()] == [1, 2]
-    assert not run.finished
+    run.close()
+    torch.save({"iteration": 2}, run.checkpoint_path)  # the format before config hashes
+    with RunDir(run.path) as again:
+        assert again.start({"a": 1}, resume=True) == {"iteration": 2}
+        assert [r["iteration"] for r in again.read_metrics()] == [1, 2]
+    run.config_path.unlink()
+    with pytest.raises(pdts.InputDataError, match="has no config hash"):
+        RunDir(run.path).start({"a": 1}, resume=True)
+
+
+@pytest.mark.parametrize("name", ["result.json", "config.json", "checkpoint.pt"])
+def test_a_damaged_file_is_named(tmp_path, name):
+    run = RunDir(tmp_path / "r")
+    run.start({"a": 1}, resume=False)
+    run.save_checkpoint({"iteration": 0})
     run.finish({"done": True})
-    assert run.finished and run.read_result() == {"done": True}
+    path = run.path / name
+    path.write_bytes(path.read_bytes()[: len(path.read_bytes()) // 2])
+    read = {"result.json": run.read_result, "config.json": run.read_config,
+            "checkpoint.pt": run.load_checkpoint}[name]
+    with pytest.raises(pdts.InputDataError, match=rf"`{path}` must be"):
+        read()
+
+
+def test_fresh_start_refuses_leftovers_and_resume_removes_torn_temp_files(tmp_path):
+    run = RunDir(tmp_path / "r")
+    run.path.mkdir()
+    (run.path / "metrics.jsonl").write_text('{"iteration": 0}\n')
+    with pytest.raises(pdts.InputDataError, match=r"files of a run \(metrics\.jsonl\)"):
+        run.start({"a": 1}, resume=False)
+    torn = run.path / ".checkpoint.pt.abc123.tmp"  # a kill -9 in the middle of an atomic write
+    torn.write_bytes(b"half")
+    with RunDir(run.path) as again:
+        assert again.start({"a": 1}, resume=True) is None
+    assert not torn.exists() and not (run.path / "metrics.jsonl").exists()
+
+
+def test_os_errors_become_one_line_naming_the_path(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(RunStoreError, match=rf"cannot create the run folder `{blocker}/r`"):
+        RunDir(blocker / "r").start({"a": 1}, resume=False)
+    run = RunDir(tmp_path / "r")
+    run.start({"a": 1}, resume=False)
+    run.metrics_path.mkdir()  # appending to it fails like a vanished disk would
+    with pytest.raises(RunStoreError, match=rf"cannot append to `{run.metrics_path}`: "):
+        run.log({"iteration": 1})
+
+
+def test_metrics_shorter_than_the_checkpoint_says_are_reported(tmp_path):
+    run = RunDir(tmp_path / "r")
+    run.start({"a": 1}, resume=False)
+    run.log({"iteration": 1})
+    run.save_checkpoint({"iteration": 1})
+    run.close()
+    size = run.metrics_path.stat().st_size
+    run.metrics_path.write_text("")
+    with pytest.raises(pdts.InputDataError, match=rf"must hold at least the {size} bytes"):
+        RunDir(run.path).start({"a": 1}, resume=True)

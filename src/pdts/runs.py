@@ -6,24 +6,48 @@ Layout of a run directory::
     metrics.jsonl      one JSON record per logging/evaluation event, append-only
     checkpoint.pt      everything needed to continue (torch.save), replaced atomically
     result.json        final results; its presence marks the run as finished
+    .lock              holds the pid of the one process allowed to write here
 
 Every file is written to a temporary sibling and moved into place with `os.replace`, so a crash
-leaves either the old or the new version, never half a file. On resume, metric records newer than
-the checkpoint are dropped, so a resumed run's stream equals an uninterrupted one.
+leaves either the old or the new version, never half a file. A run folder has one writer at a
+time, enforced by an OS lock (`flock`) that dies with its holder, so `kill -9` never leaves a
+stale lock. Each checkpoint records the hash of its configuration and the length of
+`metrics.jsonl` when it was taken; resuming cuts the metrics back to that length (or to nothing
+when there is no checkpoint), so a resumed run's files equal an uninterrupted run's.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import io
 import json
 import os
+import pickle
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import torch
 
-from pdts.errors import InputDataError
+from pdts.errors import InputDataError, PDTSError
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no OS lock, one writer is the user's job
+    fcntl = None  # type: ignore[assignment]
+
+LOCK_NAME = ".lock"
+CHECKPOINT_FORMAT = "pdts-checkpoint-v1"
+_RUN_FILES = ("config.json", "metrics.jsonl", "checkpoint.pt", "result.json")
+
+
+class RunStoreError(PDTSError):
+    """The file system refused an operation on a run folder (read-only, full, no permission)."""
+
+
+class RunLockedError(RunStoreError):
+    """Another live process is writing to this run folder."""
 
 
 def _umask() -> int:
@@ -36,36 +60,96 @@ def _umask() -> int:
 FILE_MODE = 0o666 & ~_umask()
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+@contextlib.contextmanager
+def _os_errors(path: Path, action: str) -> Iterator[None]:
+    """Turn an OSError into one line naming the path and the OS's reason."""
     try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, FILE_MODE)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        yield
+    except RunStoreError:
         raise
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise RunStoreError(f"cannot {action} `{exc.filename or path}`: {reason}") from exc
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path = Path(path)
+    with _os_errors(path, "write"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.chmod(tmp, FILE_MODE)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
 
 
+def config_hash(config: dict[str, Any]) -> str:
+    """SHA-256 of the canonical JSON of `config` (what a checkpoint is tied to)."""
+    canonical = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def config_diff(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted key, old value, new value) for every leaf where two configs differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for key in sorted(set(old) | set(new), key=str):
+            name = f"{prefix}.{key}" if prefix else str(key)
+            if key not in old or key not in new:
+                out.append((name, old.get(key, "<absent>"), new.get(key, "<absent>")))
+            else:
+                out.extend(config_diff(old[key], new[key], name))
+        return out
+    return [] if old == new else [(prefix or "<config>", old, new)]
+
+
+def describe_diff(diff: list[tuple[str, Any, Any]], limit: int = 5) -> str:
+    parts = [f"{key} (stored {old!r}, given {new!r})" for key, old, new in diff[:limit]]
+    more = f" and {len(diff) - limit} more" if len(diff) > limit else ""
+    return ", ".join(parts) + more
+
+
+def read_json(path: Path) -> Any:
+    """Parse a run file, naming it when it is missing or damaged."""
+    with _os_errors(path, "read"):
+        text = Path(path).read_text()
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputDataError(
+            f"`{path}` must be valid JSON; it is damaged ({exc.msg} at line {exc.lineno}, "
+            f"column {exc.colno}): restore it, or delete the run folder and run it again"
+        ) from exc
+
+
 class RunDir:
-    """Reads and writes one run's files. `RunDir(path).finished` tells whether to skip it."""
+    """Reads and writes one run's files. `RunDir(path).finished` tells whether to skip it.
+
+    A writer holds the folder's lock from `start` until `finish` or `close`; `with RunDir(p) as
+    run:` closes it on the way out. Readers (`read_*`, `finished`) take no lock.
+    """
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        self._lock_fd: int | None = None
+        self._config_hash: str | None = None
 
     config_path = property(lambda self: self.path / "config.json")
     metrics_path = property(lambda self: self.path / "metrics.jsonl")
     checkpoint_path = property(lambda self: self.path / "checkpoint.pt")
     result_path = property(lambda self: self.path / "result.json")
+    lock_path = property(lambda self: self.path / LOCK_NAME)
 
     @property
     def finished(self) -> bool:
@@ -75,32 +159,149 @@ class RunDir:
     def started(self) -> bool:
         return self.config_path.exists()
 
-    def start(self, config: dict[str, Any], *, resume: bool) -> dict[str, Any] | None:
-        """Prepare the directory; returns the checkpoint to resume from, if any.
+    # ---------------------------------------------------------------- the writer's lock
+    def acquire(self) -> None:
+        """Become this folder's only writer (creating it), or raise naming the current one.
 
         Raises:
-            InputDataError: if the directory holds a run and `resume` is False, or holds a run
-                with a different configuration.
+            RunLockedError: another live process holds the lock.
+            RunStoreError: the folder or its lock file cannot be created.
         """
+        if self._lock_fd is not None:
+            return
+        with _os_errors(self.path, "create the run folder"):
+            self.path.mkdir(parents=True, exist_ok=True)
+        with _os_errors(self.lock_path, "open the lock file"):
+            fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, FILE_MODE)
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise RunLockedError(
+                    f"run folder `{self.path}` is being written by another writer (pid "
+                    f"{holder}); wait for it to end or stop it, then --resume"
+                ) from None
+        with _os_errors(self.lock_path, "write"):
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        self._lock_fd = fd
+
+    def check_writable(self) -> None:
+        """Raise now what `start` would raise about the lock or the disk, holding nothing."""
+        if self._lock_fd is None:
+            self.acquire()
+            self.close()
+
+    def close(self) -> None:
+        """Give up the lock (the files stay as they are)."""
+        fd, self._lock_fd = self._lock_fd, None
+        if fd is not None:
+            os.close(fd)  # closing the only descriptor releases the flock
+
+    def __enter__(self) -> RunDir:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):  # interpreter shutdown may have torn `os` down
+            self.close()
+
+    # ---------------------------------------------------------------- writing
+    def start(self, config: dict[str, Any], *, resume: bool) -> dict[str, Any] | None:
+        """Lock and prepare the directory; returns the checkpoint to resume from, if any.
+
+        Raises:
+            InputDataError: if the directory holds a run and `resume` is False, holds a run with
+                a different configuration, or its checkpoint belongs to another configuration.
+            RunLockedError: if another process is writing to the directory.
+        """
+        config = json.loads(json.dumps(config))  # compare and hash what is stored
+        self.acquire()
+        try:
+            return self._start(config, resume)
+        except BaseException:
+            self.close()
+            raise
+
+    def _start(self, config: dict[str, Any], resume: bool) -> dict[str, Any] | None:
+        self._remove_temp_files()
+        self._config_hash = digest = config_hash(config)
+        leftovers = [n for n in _RUN_FILES if (self.path / n).exists()]
+        if leftovers and not resume:
+            what = "a run" if self.started else f"files of a run ({', '.join(leftovers)})"
+            raise InputDataError(
+                f"`run_dir` {self.path} already holds {what}; pass resume=True (--resume) to "
+                "continue it or choose another directory"
+            )
         if self.started:
-            if not resume:
+            diff = config_diff(self.read_config(), config)
+            if diff:
                 raise InputDataError(
-                    f"`run_dir` {self.path} already holds a run; pass resume=True (--resume) to "
-                    "continue it or choose another directory"
+                    f"`config` must match the run being resumed in {self.path}; differs in "
+                    f"{describe_diff(diff)}"
                 )
-            saved = json.loads(self.config_path.read_text())
-            if saved != json.loads(json.dumps(config)):
-                diff = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
-                raise InputDataError(
-                    f"`config` must match the run being resumed in {self.path}; differs in {diff}"
-                )
-        else:
+        checkpoint = self._resume_point(digest) if resume else None
+        if checkpoint is None:
+            for path in (self.metrics_path, self.checkpoint_path, self.result_path):
+                with _os_errors(path, "remove"):
+                    path.unlink(missing_ok=True)
+        if not self.started:
             atomic_write_json(self.config_path, config)
-        checkpoint = self.load_checkpoint() if resume else None
-        self._truncate_metrics(checkpoint["iteration"] if checkpoint else 0)
         return checkpoint
 
-    def _truncate_metrics(self, iteration: int) -> None:
+    def _resume_point(self, digest: str) -> dict[str, Any] | None:
+        stored = self._read_checkpoint()
+        if stored is None:
+            return None
+        if stored.get("format") == CHECKPOINT_FORMAT:
+            if stored["config_hash"] != digest:
+                raise InputDataError(
+                    f"`{self.checkpoint_path}` must belong to the configuration being resumed; "
+                    f"it was saved under config hash {stored['config_hash'][:12]}, this run's is "
+                    f"{digest[:12]}: restore the matching config.json, or delete the checkpoint "
+                    "to start over"
+                )
+            self._truncate_metrics_to(int(stored["metrics_bytes"]))
+            return stored["state"]
+        if not self.started:  # an older checkpoint without a hash: only config.json vouches
+            raise InputDataError(
+                f"`{self.checkpoint_path}` has no config hash (an older pdts wrote it) and "
+                f"config.json is missing, so it cannot be tied to this configuration: restore "
+                "config.json, or delete the checkpoint to start over"
+            )
+        self._truncate_metrics_by_iteration(int(stored.get("iteration", 0)))
+        return stored
+
+    def _remove_temp_files(self) -> None:
+        # left by a kill -9 in the middle of an atomic write; we hold the lock, so none is live
+        for name in _RUN_FILES:
+            for tmp in self.path.glob(f".{name}.*.tmp"):
+                with _os_errors(tmp, "remove"):
+                    tmp.unlink(missing_ok=True)
+
+    def _metrics_size(self) -> int:
+        try:
+            return self.metrics_path.stat().st_size
+        except FileNotFoundError:
+            return 0
+
+    def _truncate_metrics_to(self, size: int) -> None:
+        have = self._metrics_size()
+        if have < size:
+            raise InputDataError(
+                f"`{self.metrics_path}` must hold at least the {size} bytes logged before "
+                f"{self.checkpoint_path.name} was saved; got {have} (it was cut or replaced): "
+                "delete the run folder and run it again"
+            )
+        if have > size:
+            with _os_errors(self.metrics_path, "truncate"):
+                os.truncate(self.metrics_path, size)
+
+    def _truncate_metrics_by_iteration(self, iteration: int) -> None:
         if not self.metrics_path.exists():
             return
         kept = []
@@ -114,37 +315,73 @@ class RunDir:
         atomic_write_bytes(self.metrics_path, "".join(line + "\n" for line in kept).encode())
 
     def log(self, record: dict[str, Any]) -> None:
-        """Append one metrics record (flushed at once; a torn last line is dropped on resume)."""
-        with open(self.metrics_path, "a") as handle:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
-            handle.flush()
+        """Append one metrics record (flushed at once; records after the checkpoint are dropped
+        on resume)."""
+        with _os_errors(self.metrics_path, "append to"):
+            with open(self.metrics_path, "a") as handle:
+                handle.write(json.dumps(record, sort_keys=True) + "\n")
+                handle.flush()
 
     def save_checkpoint(self, state: dict[str, Any]) -> None:
+        if self._config_hash is None:
+            self._config_hash = config_hash(self.read_config())
+        stored = {"format": CHECKPOINT_FORMAT, "config_hash": self._config_hash,
+                  "metrics_bytes": self._metrics_size(), "state": state}
         buffer = io.BytesIO()
-        torch.save(state, buffer)
+        torch.save(stored, buffer)
         atomic_write_bytes(self.checkpoint_path, buffer.getvalue())
 
-    def load_checkpoint(self) -> dict[str, Any] | None:
+    def _read_checkpoint(self) -> dict[str, Any] | None:
         if not self.checkpoint_path.exists():
             return None
-        return torch.load(self.checkpoint_path, weights_only=False)
+        try:
+            with _os_errors(self.checkpoint_path, "read"):
+                stored = torch.load(self.checkpoint_path, weights_only=False)
+        except (RuntimeError, EOFError, pickle.UnpicklingError, ValueError) as exc:
+            raise InputDataError(
+                f"`{self.checkpoint_path}` must be a readable checkpoint; it is damaged "
+                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no detail'})"
+                ": delete it to restart the run from the beginning"
+            ) from exc
+        if not isinstance(stored, dict):
+            raise InputDataError(
+                f"`{self.checkpoint_path}` must hold a checkpoint dict; got "
+                f"{type(stored).__name__}"
+            )
+        return stored
+
+    def load_checkpoint(self) -> dict[str, Any] | None:
+        """The state passed to the last `save_checkpoint`, or None."""
+        stored = self._read_checkpoint()
+        if stored is not None and stored.get("format") == CHECKPOINT_FORMAT:
+            return stored["state"]
+        return stored
 
     def finish(self, result: dict[str, Any]) -> None:
+        """Write the result (marking the run finished) and give up the lock."""
         atomic_write_json(self.result_path, result)
+        self.close()
 
+    # ---------------------------------------------------------------- reading
     def read_config(self) -> dict[str, Any]:
-        return json.loads(self.config_path.read_text())
+        return read_json(self.config_path)
 
     def read_result(self) -> dict[str, Any]:
-        return json.loads(self.result_path.read_text())
+        return read_json(self.result_path)
 
     def read_metrics(self) -> list[dict[str, Any]]:
         if not self.metrics_path.exists():
             return []
         records = []
-        for line in self.metrics_path.read_text().splitlines():
+        with _os_errors(self.metrics_path, "read"):
+            lines = self.metrics_path.read_text().splitlines()
+        for line in lines:
             try:
                 records.append(json.loads(line))
             except json.JSONDecodeError:
                 continue
         return records
+
+
+__all__ = ["FILE_MODE", "RunDir", "RunLockedError", "RunStoreError", "atomic_write_bytes",
+           "atomic_write_json", "config_diff", "config_hash", "read_json"]
