@@ -1,0 +1,51 @@
+from pathlib import Path
+
+from pdts.reporting import load_runs
+from pdts.reporting.aggregate import group_runs
+from pdts.reporting.markdown import render
+
+from synthetic_runs import loss_runs, old_runs, return_runs
+
+
+def _render(root: Path) -> str:
+    return render(root, group_runs(load_runs(root)), [], resamples=200, confidence=0.95, seed=0)
+
+
+def test_bold_marks_the_lowest_loss(tmp_path):
+    loss_runs(tmp_path)
+    text = _render(tmp_path)
+    assert "## toy-loss: final evaluation (test MSE, lower is better)" in text
+    # s.e.: sqrt(7 / 3) = 1.528 for erm; std(0.5, 1, 1.5) / sqrt(3) = 0.289 for pdts
+    assert "| erm | 3 | 3.000 ± 1.528 | 5.000 ± 3.055 | 6.000 ± 3.055 | 100 | 20 |" in text
+    assert "| pdts | 3 | **1.000 ± 0.289** | **1.000 ± 0.577** | **2.000 ± 0.577** |" in text
+    assert "| method | seeds | mean | cvar0.5 | cvar0.9 | evaluations | budget (iteration) |" \
+        in text
+
+
+def test_bold_marks_the_highest_return_per_column(tmp_path):
+    return_runs(tmp_path)
+    text = _render(tmp_path)
+    assert "(validation return, higher is better)" in text
+    assert "| erm | 2 | **150.000 ± 50.000** | 19.000 ± 10.000 | 20.000 ± 10.000 |" in text
+    assert "| pdts | 2 | 60.000 ± 10.000 | **49.000 ± 10.000** | **50.000 ± 10.000** |" in text
+    assert "budget (env steps)" in text
+
+
+def test_interval_table_brackets_the_estimates(tmp_path):
+    loss_runs(tmp_path)
+    text = _render(tmp_path)
+    assert "95% stratified-bootstrap intervals over seeds (200 resamples, seed 0)" in text
+    row = next(line for line in text.splitlines() if line.startswith("| pdts | **["))
+    cells = [c.strip("* ") for c in row.split("|")[2:-1]]
+    low, high = map(float, cells[0].strip("[]").split(","))
+    assert 0.5 <= low <= 1.0 <= high <= 1.5  # the mean 1 of 0.5, 1, 1.5
+    iqm, bounds = cells[3].split(" ", 1)
+    assert float(iqm) == 1.0  # three seeds: nothing trimmed
+
+
+def test_timing_and_old_runs_without_metadata(tmp_path):
+    old_runs(tmp_path)
+    text = _render(tmp_path)
+    assert "## old-bench: final evaluation (metric, lower is better)" in text
+    assert "| erm | 2 | **1.500 ± 0.500** |" in text
+    assert "| method | eval | train | total |" in text and "| erm | 1.0 s | 2.0 s | 3.0 s |" in text
