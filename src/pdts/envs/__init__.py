@@ -9,19 +9,24 @@
 - `pdts/ErgoReacherDR-v0`: 4 servo force limits in [0.1, 2] N m, then 4 max joint velocities in
   [2, 20] rad/s, default (1, 1, 1, 1, 18, 18, 18, 18); obs 10, act 4; 100 steps.
 
-Call `register_envs()` once, then `gymnasium.make(id)`. Each env has `task_space` (a
+Importing this package registers the ids with gymnasium (its convention), so
+`gymnasium.make("pdts/LunarLanderDR-v0")` works after `import pdts.envs`, and
+`gymnasium.make("pdts.envs:pdts/LunarLanderDR-v0")` works with no import at all. Each env has `task_space` (a
 `pdts.spaces.Box`), `default_task`, `task` and `set_task(task)` (pending until the next reset);
 `reset(options={"task": task})` sets the task directly and `info["task"]` is returned by `reset`
 and every `step` (see `pdts.envs._task`). Gymnasium >= 1.0 wrappers do not forward attributes, so
 call these on `env.unwrapped`.
 
-Importing this package registers nothing; the env modules (and Box2D / MuJoCo) are imported only
-when an env is made or its class is accessed here.
+The entry points are strings: the env modules (and Box2D / MuJoCo) are imported only when an env
+is made or its class is accessed here. Without gymnasium installed the import registers nothing
+(`register_envs()` then says what to install).
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+from pdts.errors import MissingDependencyError
 
 ENV_IDS = (
     "pdts/LunarLanderDR-v0",
@@ -54,8 +59,15 @@ __all__ = ["ENV_IDS", "ErgoReacherDR", "LunarLanderDR", "PusherDR", "TaskConditi
 
 
 def register_envs() -> None:
-    """Register the pdts env ids with gymnasium; ids already in the registry are left alone."""
-    import gymnasium
+    """Register the pdts env ids with gymnasium; ids already in the registry are left alone.
+
+    Importing `pdts.envs` already did this; calling it again is harmless."""
+    try:
+        import gymnasium
+    except ImportError as exc:
+        raise MissingDependencyError(
+            "the pdts envs need gymnasium>=1.0: pip install 'pdts[gym]'"
+        ) from exc
 
     for env_id, entry_point, max_steps, kwargs in _SPECS:
         if env_id in gymnasium.registry:
@@ -63,6 +75,12 @@ def register_envs() -> None:
         gymnasium.register(
             id=env_id, entry_point=entry_point, max_episode_steps=max_steps, kwargs=dict(kwargs)
         )
+
+
+try:
+    register_envs()
+except MissingDependencyError:  # a core-only install can still import the package
+    pass
 
 
 def __getattr__(name: str) -> Any:

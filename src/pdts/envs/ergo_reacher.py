@@ -34,19 +34,14 @@ be installed here) on the official `mujoco` bindings; the model is `assets/ergo_
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.mujoco import MujocoEnv
-from gymnasium.utils import EzPickle
 
-from pdts.envs._task import ExplainedRender, TaskConditionedEnv
+from pdts.envs._mujoco import RENDER_MODES, MujocoTaskEnv
 from pdts.spaces import Box
-
-_ASSET = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets", "ergo_reacher4dof.xml")
 
 N_JOINTS = 4
 REFERENCE_FORCE = 1.0  # N m
@@ -58,13 +53,10 @@ GOAL_R_MIN, GOAL_R_MAX = 0.06, 0.20
 SUCCESS_DIST = 0.016
 
 
-class ErgoReacherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
+class ErgoReacherDR(MujocoTaskEnv):
     """4-DoF position-controlled reacher; task = 4 force limits + 4 velocity limits."""
 
-    metadata = {
-        "render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"],
-        "render_fps": 25,
-    }
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 25}
     task_space = Box(
         [0.1 * REFERENCE_FORCE] * N_JOINTS + [2.0] * N_JOINTS,
         [2.0 * REFERENCE_FORCE] * N_JOINTS + [20.0] * N_JOINTS,
@@ -72,26 +64,18 @@ class ErgoReacherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
         + [f"max_velocity_{i}" for i in range(1, N_JOINTS + 1)],
     )
     DEFAULT_TASK = (REFERENCE_FORCE,) * N_JOINTS + (18.0,) * N_JOINTS
+    ASSET = "ergo_reacher4dof.xml"
     FRAME_SKIP = 8
+    OBS_DIM = 10
+    CAMERA = {"distance": 0.8, "lookat": np.array([0.0, 0.0, 0.12]), "azimuth": 0.0,
+              "elevation": 0.0}
 
     def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480):
-        EzPickle.__init__(self, render_mode=render_mode, width=width, height=height)
-        observation_space = spaces.Box(-np.inf, np.inf, shape=(10,), dtype=np.float64)
-        MujocoEnv.__init__(
-            self,
-            _ASSET,
-            self.FRAME_SKIP,
-            observation_space=observation_space,
-            render_mode=render_mode,
-            width=width,
-            height=height,
-            default_camera_config={"distance": 0.8, "lookat": np.array([0.0, 0.0, 0.12]),
-                                   "azimuth": 0.0, "elevation": 0.0},
-        )
+        super().__init__(render_mode=render_mode, width=width, height=height)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(N_JOINTS,), dtype=np.float32)
         model = self.model
         if model.nq != N_JOINTS or model.nu != N_JOINTS:  # pragma: no cover - asset sanity
-            raise RuntimeError(f"{_ASSET} must have {N_JOINTS} joints and actuators")
+            raise RuntimeError(f"{self.ASSET} must have {N_JOINTS} joints and actuators")
         self._tip_site = model.site("tip").id
         self._goal_mocap = model.body_mocapid[model.body("goal").id]
         self._shoulder = model.body("link1").pos.copy()
@@ -109,20 +93,14 @@ class ErgoReacherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
     @property
     def max_force(self) -> np.ndarray:
         """Per-joint servo force limits (N m) of the current episode."""
-        return self._task[:N_JOINTS].copy()
+        return self.task[:N_JOINTS]
 
     @property
     def max_velocity(self) -> np.ndarray:
         """Per-joint servo velocity limits (rad/s) of the current episode."""
-        return self._task[N_JOINTS:].copy()
+        return self.task[N_JOINTS:]
 
     # --- gymnasium API ----------------------------------------------------------------------
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        self._begin_reset(options)
-        return super().reset(seed=seed, options=options)
-
     def _get_reset_info(self) -> dict[str, Any]:
         return {"goal_dist": self._goal_dist(), **self._task_info()}
 
@@ -149,19 +127,12 @@ class ErgoReacherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
         for _ in range(self.frame_skip):
             ctrl[:] = np.clip(KP * (target - qpos), neg_vmax, vmax)
             mujoco.mj_step(model, data)
-        if self.render_mode == "human":
-            self.render()
         dist = self._goal_dist()
         reward = 1.0 if dist < SUCCESS_DIST else -dist
-        info = {"goal_dist": dist, **self._task_info()}
+        info = self._step_info(goal_dist=dist)
         return self._get_obs(), reward, False, False, info
 
     # --- helpers ----------------------------------------------------------------------------
-    @property
-    def goal(self) -> np.ndarray:
-        """Goal position (world frame, m) of the current episode."""
-        return self._goal.copy()
-
     @property
     def tip(self) -> np.ndarray:
         """Current fingertip position (world frame, m)."""

@@ -111,7 +111,7 @@ class LunarLanderDR(TaskConditionedEnv, _gym_lunar.LunarLander):
     @property
     def main_engine_power(self) -> float:
         """The main engine power used by the current episode."""
-        return float(self._task[0])
+        return float(self.task[0])
 
     def _apply_task(self, task: np.ndarray) -> None:
         self._step_globals["MAIN_ENGINE_POWER"] = float(task[0])

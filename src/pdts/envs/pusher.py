@@ -31,19 +31,13 @@ Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-p
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import mujoco
 import numpy as np
-from gymnasium import spaces
-from gymnasium.envs.mujoco import MujocoEnv
-from gymnasium.utils import EzPickle
 
-from pdts.envs._task import ExplainedRender, TaskConditionedEnv
+from pdts.envs._mujoco import RENDER_MODES, MujocoTaskEnv
 from pdts.spaces import Box
-
-_ASSET = os.path.join(os.path.dirname(os.path.abspath(__file__)), "assets", "pusher3dof.xml")
 
 PUCK_LOW = np.array([0.4, -1.0])
 PUCK_HIGH = np.array([1.2, -0.5])
@@ -53,31 +47,19 @@ MIN_PUCK_GOAL_DIST = 0.45
 GOAL_Z = -0.14
 
 
-class PusherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
+class PusherDR(MujocoTaskEnv):
     """3-DoF planar pusher; task `[puck_frictionloss, puck_damping]` (see the module docstring)."""
 
-    metadata = {
-        "render_modes": ["human", "rgb_array", "depth_array", "rgbd_tuple"],
-        "render_fps": 20,
-    }
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 20}
     task_space = Box([0.004, 0.01], [0.01, 0.025], names=["puck_frictionloss", "puck_damping"])
     DEFAULT_TASK = (0.01, 0.025)
+    ASSET = "pusher3dof.xml"
     FRAME_SKIP = 5
+    OBS_DIM = 12
+    CAMERA = {"distance": 3.0, "lookat": np.array([0.6, -0.5, 0.0]), "elevation": -90.0}
 
     def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480):
-        EzPickle.__init__(self, render_mode=render_mode, width=width, height=height)
-        observation_space = spaces.Box(-np.inf, np.inf, shape=(12,), dtype=np.float64)
-        MujocoEnv.__init__(
-            self,
-            _ASSET,
-            self.FRAME_SKIP,
-            observation_space=observation_space,
-            render_mode=render_mode,
-            width=width,
-            height=height,
-            default_camera_config={"distance": 3.0, "lookat": np.array([0.6, -0.5, 0.0]),
-                                   "elevation": -90.0},
-        )
+        super().__init__(render_mode=render_mode, width=width, height=height)
         model = self.model
         arm, puck = ("shoulder", "elbow", "wrist"), ("obj_slidex", "obj_slidey")
         self._arm_qpos = np.array([model.joint(n).qposadr[0] for n in arm])
@@ -96,15 +78,6 @@ class PusherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
         self.model.dof_damping[self._puck_dof] = task[1]
 
     # --- gymnasium API ----------------------------------------------------------------------
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
-        self._begin_reset(options)
-        return super().reset(seed=seed, options=options)
-
-    def _get_reset_info(self) -> dict[str, Any]:
-        return self._task_info()
-
     def reset_model(self) -> np.ndarray:
         rng = self.np_random
         qpos = self.init_qpos.copy()
@@ -135,17 +108,10 @@ class PusherDR(TaskConditionedEnv, ExplainedRender, MujocoEnv, EzPickle):
 
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        if self.render_mode == "human":
-            self.render()
-        info = {"goal_dist": goal_dist, "arm_dist": arm_dist, **self._task_info()}
+        info = self._step_info(goal_dist=goal_dist, arm_dist=arm_dist)
         return self._get_obs(), reward, False, False, info
 
     # --- helpers ----------------------------------------------------------------------------
-    @property
-    def goal(self) -> np.ndarray:
-        """Goal xy of the current episode."""
-        return self._goal.copy()
-
     @property
     def puck_xy(self) -> np.ndarray:
         """Current puck xy."""
