@@ -1,8 +1,14 @@
-"""What a benchmark is, and how configurations are resolved and overridden.
+"""What a benchmark is: a typed config with presets, and an Experiment for the shared runner.
 
 A benchmark is a named, versioned experiment (`sinusoid-v0`, `lunarlander-dr-v0`, ...) that
-runs one (method, seed) into a `RunDir`. Everything it needs is in one flat JSON config built
-from a preset, so a run directory alone says how to reproduce it.
+runs one (method, seed) into a `RunDir`. Everything it needs is in one JSON config, resolved
+and fully checked before anything is written, so a run directory alone says how to reproduce
+it. Every benchmark has three presets (see `docs/architecture.md`):
+
+- ``default``: our corrected protocol; every sampler built with the library's own defaults plus
+  only what the protocol fixes (batch size, warm-up, DRM's alpha).
+- ``paper-methods``: our corrected protocol with the authors' per-benchmark sampler settings.
+- ``paper``: the authors' protocol and settings, as their code runs them.
 """
 
 from __future__ import annotations
@@ -10,36 +16,48 @@ from __future__ import annotations
 import copy
 import json
 from abc import ABC, abstractmethod
-from typing import Any, Callable
+from typing import Any
 
 from pdts.errors import InputDataError, UnknownNameError
+from pdts.experiments import Experiment, Progress, RunConfig, run
 from pdts.runs import RunDir
-from pdts.samplers import available_samplers, sampler_settings
+from pdts.samplers import available_samplers, make_sampler, sampler_settings
+from pdts.spaces import TaskSpace
 
-Progress = Callable[[int, int], None]  # (iterations done, iterations in total)
+PRESETS = ("default", "paper-methods", "paper")
+_IDENTITY = ("benchmark", "method", "seed", "preset")
 
 
 class Benchmark(ABC):
-    """A named experiment. Subclasses define presets and `run`."""
+    """A named experiment: subclasses give the config class, presets, task space, experiment."""
 
     name: str
-    presets: tuple[str, ...] = ("default", "paper")
+    presets: tuple[str, ...] = PRESETS
+    config_class: type[RunConfig] = RunConfig
 
     @abstractmethod
-    def default_config(self, method: str, preset: str) -> dict[str, Any]:
-        """The full config of `method` under `preset`; must hold a `sampler` dict."""
+    def preset_values(self, method: str, preset: str) -> dict[str, Any]:
+        """Config values of `method` under `preset` that differ from the config class defaults
+        (the `sampler` dict included)."""
 
     @abstractmethod
-    def run(self, config: dict[str, Any], run_dir: RunDir, *, resume: bool = False,
-            progress: Progress | None = None) -> dict[str, Any]:
-        """Run to completion (continuing from a checkpoint if `resume`); returns the result."""
+    def task_space(self, config: RunConfig) -> TaskSpace:
+        """The space the sampler draws from (used to check sampler settings in `resolve`)."""
+
+    @abstractmethod
+    def experiment(self, config: RunConfig) -> Experiment:
+        """A fresh experiment for `config` (the runner restores its state when resuming)."""
 
     def resolve(self, method: str, seed: int, *, preset: str = "default",
                 overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Preset + overrides -> the config stored with the run.
+        """Preset + overrides -> the checked config stored with the run.
 
-        An override key is a top-level config key, a dotted path (`risk_learner.lr`), or a
-        setting of the method's sampler (`gamma`), in that order of precedence.
+        An override key is a top-level config key, a dotted path (`td3.gamma`), or a setting of
+        the method's sampler (`gamma`), in that order of precedence.
+
+        Raises:
+            UnknownNameError: unknown method, preset key or setting.
+            InputDataError: a value of the wrong type or out of range (naming key and value).
         """
         if method not in available_samplers():
             raise UnknownNameError(
@@ -47,28 +65,63 @@ class Benchmark(ABC):
             )
         if preset not in self.presets:
             raise InputDataError(f"`preset` must be one of {list(self.presets)}; got {preset!r}")
-        config = copy.deepcopy(self.default_config(method, preset))
-        config.update(benchmark=self.name, method=method, seed=int(seed), preset=preset)
-        sampler_keys = sampler_settings(method)
-        for key, value in (overrides or {}).items():
-            if key in ("benchmark", "method", "seed", "preset"):
-                raise InputDataError(f"`{key}` is set by its own argument, not by an override")
-            path = key.split(".")
-            if len(path) == 1 and path[0] not in config and path[0] in sampler_keys:
-                path = ["sampler", path[0]]  # shortcut: `--set gamma=2`
-            target = config
-            for part in path[:-1]:
-                if not isinstance(target.get(part), dict):
-                    raise UnknownNameError(f"override `{key}`: `{part}` is not a config section")
-                target = target[part]
-            known = sampler_keys if path[:-1] == ["sampler"] else target
-            if path[-1] not in known or isinstance(target.get(path[-1]), dict):
-                raise UnknownNameError(
-                    f"override `{key}` must name a config key or a {method!r} setting among "
-                    f"{sorted(set(config) | set(sampler_keys))}; got unknown {key!r}"
-                )
-            target[path[-1]] = value
-        return json.loads(json.dumps(config))  # plain JSON types only, as stored
+        config = self.config_class().to_dict()
+        config.update(copy.deepcopy(self.preset_values(method, preset)))
+        config.update(benchmark=self.name, method=method, seed=seed, preset=preset)
+        _apply_overrides(config, overrides or {}, method)
+        typed = self.config_class.from_dict(config)
+        self._check_sampler(typed)
+        return json.loads(json.dumps(typed.to_dict()))  # plain JSON types only, as stored
+
+    def settings(self, method: str = "pdts", preset: str = "default") -> list[dict[str, Any]]:
+        """The settings `--set` accepts for `method` under `preset`: name, type, default, help."""
+        config = self.resolve(method, 0, preset=preset)
+        rows = [row for row in self.config_class.describe(config)
+                if row["name"] not in (*_IDENTITY, "label", "sampler")]
+        for key, default in sampler_settings(method).items():
+            value = config["sampler"].get(key, default)
+            rows.append({"name": key, "type": type(value).__name__ if value is not None else "any",
+                         "default": value, "help": f"setting of the {method!r} sampler"})
+        return rows
+
+    def run(self, config: dict[str, Any], run_dir: RunDir, *, resume: bool = False,
+            progress: Progress | None = None) -> dict[str, Any]:
+        """Run to completion (continuing from a checkpoint if `resume`); returns the result."""
+        typed = self.config_class.from_dict(config)
+        return run(lambda: self.experiment(typed), typed.to_dict(), run_dir, resume=resume,
+                   progress=progress)
+
+    def _check_sampler(self, config: RunConfig) -> None:
+        try:
+            make_sampler(config.method, self.task_space(config),
+                         batch_size=getattr(config, "batch_size", 1), seed=0, **config.sampler)
+        except InputDataError as exc:
+            raise InputDataError(f"{exc} (a setting of the {config.method!r} sampler)") from exc
+
+
+def _apply_overrides(config: dict[str, Any], overrides: dict[str, Any], method: str) -> None:
+    sampler_keys = sampler_settings(method)
+    for key, value in overrides.items():
+        if key in _IDENTITY:
+            raise InputDataError(f"`{key}` is set by its own argument, not by an override")
+        path = key.split(".")
+        if len(path) == 1 and path[0] not in config and path[0] in sampler_keys:
+            path = ["sampler", path[0]]  # shortcut: `--set gamma=2`
+        target = config
+        for depth, part in enumerate(path[:-1]):
+            if (depth == 1 and path[0] == "sampler" and part in sampler_keys
+                    and target.get(part) is None):
+                target[part] = {}  # e.g. `sampler.risk_learner.lr` on the sampler's defaults
+            if not isinstance(target.get(part), dict):
+                raise UnknownNameError(f"override `{key}`: `{part}` is not a config section")
+            target = target[part]
+        known = sampler_keys if path[:-1] == ["sampler"] else target
+        if path[-1] not in known or isinstance(target.get(path[-1]), dict):
+            raise UnknownNameError(
+                f"override `{key}` must name a config key or a {method!r} setting among "
+                f"{sorted(set(config) | set(sampler_keys))}; got unknown {key!r}"
+            )
+        target[path[-1]] = value
 
 
 def parse_value(text: str) -> Any:
