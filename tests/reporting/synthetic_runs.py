@@ -103,4 +103,5 @@ def old_runs(root: Path) -> None:
         final = eval_record("test", 10, 1.0 + seed, 2.0)
         write_run(root, "old-bench", "erm", seed, meta=None, final=final,
                   final_test_per_task=[1.0, 2.0, 3.0],
-                  selected_task_histogram=[[[0, 1], [2, 3]]])
+                  selected_task_histogram=[[[0, 1], [2, 3]]],
+                  timing={"train_s": 2.0, "eval_s": 1.0, "train_ms_per_iteration": 200.0})

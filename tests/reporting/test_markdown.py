@@ -48,4 +48,4 @@ def test_timing_and_old_runs_without_metadata(tmp_path):
     text = _render(tmp_path)
     assert "## old-bench: final evaluation (metric, lower is better)" in text
     assert "| erm | 2 | **1.500 ± 0.500** |" in text
-    assert "| method | eval | train | total |" in text and "| erm | 1.0 s | 2.0 s | 3.0 s |" in text
+    assert "| method | eval | train |" in text and "| erm | 1.0 s | 2.0 s (200.00 ms/it) |" in text

@@ -108,27 +108,28 @@ def _average(values: Any) -> str:
 
 
 def timing(by_label: dict[str, list[Run]]) -> list[str]:
-    """Mean per-run compute split, from each result's `timing` entries ending in `_s`."""
+    """Mean per-run compute, from each result's `timing` entries ending in `_s`.
+
+    No total: a benchmark may time parts inside other parts (a sampler inside training).
+    """
     keys = sorted({k[:-2] for rs in by_label.values() for r in rs
                    for k, v in (r.result.get("timing") or {}).items()
                    if k.endswith("_s") and not k.endswith("per_s")  # rates are not times
                    and isinstance(v, (int, float))})
     if not keys:
         return []
-    lines = ["Compute per run (mean over seeds; seconds, and ms per iteration where recorded):",
-             "", "| method | " + " | ".join(keys) + " | total |", "|---" * (len(keys) + 2) + "|"]
+    lines = ["Compute per run (mean over seeds; seconds, and ms per iteration where recorded; "
+             "parts may contain one another):", "",
+             "| method | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
     for label, runs in by_label.items():
-        cells, total = [], 0.0
+        cells = []
         for key in keys:
-            secs = [(r.result.get("timing") or {}).get(f"{key}_s") for r in runs]
-            secs = [s for s in secs if isinstance(s, (int, float))]
-            if not secs:
-                cells.append("")
-                continue
-            sec = float(np.mean(secs))
-            per = [(r.result.get("timing") or {}).get(f"{key}_ms_per_iteration") for r in runs]
-            total += sec
-            cells.append(f"{sec:.1f} s" + (f" ({np.mean(per):.2f} ms/it)" if None not in per
-                                            else ""))
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {total:.1f} s |")
+            timings = [r.result.get("timing") or {} for r in runs]
+            secs = [t[f"{key}_s"] for t in timings if isinstance(t.get(f"{key}_s"), (int, float))]
+            per = [t.get(f"{key}_ms_per_iteration") for t in timings]
+            cell = f"{np.mean(secs):.1f} s" if secs else ""
+            if secs and None not in per:
+                cell += f" ({np.mean(per):.2f} ms/it)"
+            cells.append(cell)
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines + [""]
