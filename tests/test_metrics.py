@@ -34,3 +34,11 @@ def test_pearson():
     assert pdts.pearson(x, 2 * x + 1) == pytest.approx(1.0)
     assert pdts.pearson(x, -x) == pytest.approx(-1.0)
     assert np.isnan(pdts.pearson(x, np.ones(10)))
+
+
+def test_cvar_at_alpha_zero_is_the_mean_and_numpy_alphas_work():
+    losses = [5.0, 1.0, 4.0, 2.0, 3.0]
+    assert pdts.cvar(losses, 0) == pdts.cvar(losses, 0.0) == pytest.approx(3.0)
+    assert pdts.cvar(losses, 0.0, returns=True) == pytest.approx(3.0)
+    assert pdts.cvar(losses, np.float32(0.6)) == pdts.cvar(losses, 0.6) == pytest.approx(4.5)
+    assert pdts.cvar(losses, np.float64(0.6)) == pytest.approx(4.5)

@@ -14,12 +14,13 @@ from pdts.samplers import (
     available_samplers, make_sampler, sampler_settings,
 )
 from pdts.selection import Diverse, TopK, select_diverse, top_k
-from pdts.spaces import Box, FiniteSpace, TaskSpace
+from pdts.spaces import Box, FiniteSpace, IndexedSpace, TaskSpace
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "Box", "DRM", "Diverse", "ERM", "FiniteSpace", "GDRM", "InputDataError", "MPTS", "MPTSPlusD",
+    "Box", "DRM", "Diverse", "ERM", "FiniteSpace", "GDRM", "IndexedSpace", "InputDataError", "MPTS",
+    "MPTSPlusD",
     "MPTSPlusP", "ModelBasedSampler", "PDTS", "PDTSError", "PosteriorMean", "PosteriorSampling",
     "RiskLearner", "RiskLearnerConfig", "TaskSampler", "TaskSpace", "TopK", "UnknownNameError",
     "UpperConfidenceBound", "available_samplers", "cvar", "make_sampler", "pearson",

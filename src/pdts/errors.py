@@ -6,6 +6,7 @@ fix the call without reading our source.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -31,18 +32,32 @@ class MissingDependencyError(PDTSError, ImportError):
 
 
 def as_float_array(value: Any, name: str, *, ndim: int | None = None) -> np.ndarray:
-    """Convert lists, NumPy arrays and torch tensors to a float64 NumPy array.
+    """Convert lists, NumPy arrays and torch tensors of integers or floats to a float64 array.
+
+    Booleans, complex numbers, strings and objects are rejected rather than coerced: `True` as a
+    risk or `"0.5"` as a coordinate is far more often a bug than an intent.
 
     Raises:
         InputDataError: if `value` is not numeric, has the wrong number of dimensions, or holds
             NaN/inf.
     """
     if hasattr(value, "detach") and hasattr(value, "cpu"):  # torch.Tensor without importing torch
-        value = value.detach().cpu().numpy()
+        tensor = value.detach().cpu()
+        # bfloat16 and friends have no NumPy dtype; float64 holds them exactly
+        value = tensor.double().numpy() if tensor.dtype.is_floating_point else tensor.numpy()
     try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputDataError(f"`{name}` must be numeric; got {type(value).__name__}") from exc
+        raw = value if isinstance(value, np.ndarray) else np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nested lists
+        raise InputDataError(
+            f"`{name}` must be numeric: a rectangular array of numbers; got "
+            f"{type(value).__name__} ({exc})"
+        ) from exc
+    if raw.dtype.kind not in "iuf":
+        raise InputDataError(
+            f"`{name}` must be numeric (integers or floats); got {type(value).__name__} of dtype "
+            f"{raw.dtype}"
+        )
+    array = np.asarray(raw, dtype=np.float64)
     if ndim is not None and array.ndim != ndim:
         raise InputDataError(
             f"`{name}` must have {ndim} dimension(s); got shape {tuple(array.shape)}"
@@ -62,15 +77,33 @@ def check_positive_int(value: Any, name: str, *, minimum: int = 1) -> int:
     return int(value)
 
 
-def check_nonnegative(value: Any, name: str) -> float:
-    """Return `value` as a float, or raise if it is negative or not finite."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputDataError(f"`{name}` must be a number >= 0; got {value!r}") from exc
-    if not np.isfinite(number) or number < 0:
-        raise InputDataError(f"`{name}` must be a finite number >= 0; got {value!r}")
+def check_real(
+    value: Any, name: str, *, low: float = -np.inf, high: float = np.inf,
+    low_open: bool = False, high_open: bool = False,
+) -> float:
+    """Return `value` as a float if it is a finite real number (Python or NumPy, not bool) in the
+    interval from `low` to `high` (closed unless `low_open` / `high_open`)."""
+    expectation = "a finite number"
+    if np.isfinite(low) and np.isfinite(high):
+        left, right = "(" if low_open else "[", ")" if high_open else "]"
+        expectation += f" in {left}{low:g}, {high:g}{right}"
+    elif np.isfinite(low):
+        expectation += f" {'>' if low_open else '>='} {low:g}"
+    elif np.isfinite(high):
+        expectation += f" {'<' if high_open else '<='} {high:g}"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise InputDataError(f"`{name}` must be {expectation}; got {value!r}")
+    number = float(value)
+    inside = (low < number if low_open else low <= number) and (
+        number < high if high_open else number <= high)
+    if not np.isfinite(number) or not inside:
+        raise InputDataError(f"`{name}` must be {expectation}; got {value!r}")
     return number
+
+
+def check_nonnegative(value: Any, name: str) -> float:
+    """Return `value` as a float, or raise if it is negative, not finite or not a number."""
+    return check_real(value, name, low=0.0)
 
 
 def check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:

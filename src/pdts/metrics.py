@@ -1,10 +1,11 @@
 """Risk metrics for held-out task sets: CVaR and Pearson correlation of predicted vs true risk.
 
-CVaR convention (the authors', notes Sec. 6.1): sort the per-task values from worst to best and
-average the first ``max(1, floor(N * (1 - alpha)))``. So with 1000 test tasks CVaR_0.9 is the mean
-of the worst 100; floor (not ceil) means a tail that does not fill a whole task is dropped, and at
+CVaR_alpha (paper Sec. 2.1, the DRM objective: the mean over the worst ``(1 - alpha)`` fraction
+of tasks), with the authors' evaluation convention: sort the per-task values from worst to best
+and average the first ``max(1, floor(N * (1 - alpha)))``. So with 1000 test tasks CVaR_0.9 is the
+mean of the worst 100; floor (not ceil) means a tail that does not fill a whole task is dropped, and at
 least one task is always kept. CVaR_alpha -> the worst value as alpha -> 1, and alpha -> 0 gives the
-mean.
+mean (``alpha = 0`` is exactly the mean).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from pdts.errors import InputDataError, as_float_array
+from pdts.errors import InputDataError, as_float_array, check_real
 
 
 def tail_size(n: int, alpha: float) -> int:
@@ -27,7 +28,8 @@ def cvar(values: Any, alpha: float, *, returns: bool = False) -> float:
 
     Args:
         values: per-task losses (higher is worse), or returns if `returns=True` (lower is worse).
-        alpha: confidence level in (0, 1); CVaR_0.9 averages the worst 10%.
+        alpha: confidence level in [0, 1) (a Python or NumPy number); CVaR_0.9 averages the
+            worst 10%, CVaR_0 is the mean.
         returns: treat `values` as returns, so the worst values are the lowest.
 
     >>> cvar([1.0, 2.0, 3.0, 4.0], 0.5)
@@ -38,10 +40,13 @@ def cvar(values: Any, alpha: float, *, returns: bool = False) -> float:
     array = as_float_array(values, "values", ndim=1)
     if array.size == 0:
         raise InputDataError("`values` must hold at least one value; got an empty array")
-    if not isinstance(alpha, (int, float)) or not 0.0 < float(alpha) < 1.0:
-        raise InputDataError(f"`alpha` must be in (0, 1); got {alpha!r}")
+    if isinstance(alpha, np.floating) and alpha.dtype.itemsize < 8:
+        # float32(0.6) is 0.6000000238: the floor in `tail_size` would drop a whole task, so
+        # take the decimal the user typed (NumPy prints the shortest round-tripping one)
+        alpha = float(str(alpha))
+    alpha = check_real(alpha, "alpha", low=0.0, high=1.0, high_open=True)
     ordered = np.sort(array)  # ascending
-    m = tail_size(array.size, float(alpha))
+    m = tail_size(array.size, alpha)
     tail = ordered[:m] if returns else ordered[-m:]
     return float(tail.mean())
 

@@ -3,14 +3,15 @@
 `top_k` is MPTS's rule. `select_diverse` is PDTS's diversity-regularised greedy (Borodin et al.,
 "Max-sum diversification", 2012/2017), in the variants the authors' code uses:
 
-- ``objective="sum"`` (sinusoid, notes Sec. 3.1): each round adds
+- ``objective="sum"`` (the authors' sinusoid code): each round adds
   ``argmax_u  score_scale * a(u) + gamma * sum_{j in S} ||u - j|| / (k (k - 1))``.
   With ``score_scale=0.5`` (the default, the authors' halving) this is Borodin's greedy for
   ``F(S) = sum_{u in S} a(u) + lam * sum_{pairs {i,j} in S} ||i - j||``, ``lam = gamma/(k(k-1))``,
   which is a 2-approximation for any metric: ``F(greedy) >= F(OPT) / 2`` when scores are
   non-negative. Since ``|S| = k`` is fixed, adding a constant to all scores changes neither the
   greedy nor the optimum, so the bound holds for ``F`` with scores shifted to ``a - min(a)``.
-- ``objective="min"`` (DR, notes Sec. 3.2): the distance term is ``gamma * min_{j in S} ||u - j||``
+- ``objective="min"`` (the authors' DR code): the distance term is
+  ``gamma * min_{j in S} ||u - j||``
   (0 while S is empty; no ``1/(k(k-1))`` factor). With equal scores this is farthest-point
   traversal, a 2-approximation of max-min dispersion; with scores it is a heuristic.
 - ``objective="sum_squared"`` (the paper's Eq. 5): like "sum" with squared distances. Squared
@@ -79,8 +80,8 @@ def select_diverse(
         k: subset size.
         gamma: diversity weight; 0 gives exactly `top_k(scores, k)`.
         objective: "sum", "min" or "sum_squared" (see the module docstring).
-        score_scale: factor on the scores in each greedy step (0.5 in the authors' code and in
-            Borodin's algorithm).
+        score_scale: finite factor >= 0 on the scores in each greedy step (0.5 in the authors'
+            code and in Borodin's algorithm; 0 ignores the scores).
         pair_normalise: divide the "sum"/"sum_squared" term by `k (k - 1)` like the authors'
             sinusoid code (ignored for "min").
 
@@ -89,6 +90,7 @@ def select_diverse(
     """
     points, scores, k = _check_inputs(points, scores, k)
     gamma = check_nonnegative(gamma, "gamma")
+    score_scale = check_nonnegative(score_scale, "score_scale")
     check_choice(objective, "objective", OBJECTIVES)
     n = points.shape[0]
     weight = gamma
@@ -202,7 +204,8 @@ class Diverse:
         self.gamma = check_nonnegative(gamma, "gamma")
         self.objective = check_choice(objective, "objective", OBJECTIVES)
         self.coords = check_choice(coords, "coords", ("unit", "raw"))
-        self.score_scale, self.pair_normalise = float(score_scale), bool(pair_normalise)
+        self.score_scale = check_nonnegative(score_scale, "score_scale")
+        self.pair_normalise = bool(pair_normalise)
 
     def __call__(self, pool: np.ndarray, unit_pool: np.ndarray, scores: np.ndarray, k: int):
         points = unit_pool if self.coords == "unit" else pool

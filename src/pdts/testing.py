@@ -7,10 +7,14 @@ third-party samplers can run it in their own test suites.
 from __future__ import annotations
 
 import copy
-from typing import Callable
+import math
+from collections.abc import Mapping
+from typing import Any, Callable
 
 import numpy as np
+import torch
 
+from pdts.errors import PDTSError
 from pdts.samplers.base import TaskSampler
 
 
@@ -49,12 +53,56 @@ def _synthetic_risk(tasks: np.ndarray, space) -> np.ndarray:
     return np.sin(3.0 * unit).sum(axis=1) + unit[:, 0] ** 2
 
 
+def states_equal(a: Any, b: Any) -> bool:
+    """Deep equality of two `state_dict()`s: dicts, sequences, NumPy arrays, torch tensors and
+    numbers (NaN equals NaN, so a NaN statistic does not make a state differ from itself)."""
+    if isinstance(a, Mapping) or isinstance(b, Mapping):
+        return (isinstance(a, Mapping) and isinstance(b, Mapping) and a.keys() == b.keys()
+                and all(states_equal(a[k], b[k]) for k in a))
+    if isinstance(a, torch.Tensor) or isinstance(b, torch.Tensor):
+        return (isinstance(a, torch.Tensor) and isinstance(b, torch.Tensor)
+                and a.dtype == b.dtype and a.shape == b.shape
+                and bool(torch.equal(a, b) or torch.equal(a.isnan(), b.isnan())
+                         and torch.equal(a.nan_to_num(), b.nan_to_num())))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a_arr, b_arr = np.asarray(a), np.asarray(b)
+        return a_arr.shape == b_arr.shape and bool(np.array_equal(a_arr, b_arr, equal_nan=(
+            a_arr.dtype.kind in "fc" and b_arr.dtype.kind in "fc")))
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        return (isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b)
+                and all(states_equal(x, y) for x, y in zip(a, b)))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return type(a) is type(b) and a == b
+
+
+def corrupted_states(state: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Named ways to break a `state_dict()` that `load_state_dict` must reject (each a copy)."""
+    variants: dict[str, dict[str, Any]] = {}
+    for key in state:
+        variants[f"without {key!r}"] = {k: v for k, v in state.items() if k != key}
+    wrong = {
+        "sampler": "no-such-sampler",
+        "batch_size": state["batch_size"] + 1,
+        "num_evaluations": -7,
+        "num_updates": 1.5,
+        "rng": {"bit_generator": "PCG64", "state": "not a state"},
+        "stats": ["not", "a", "dict"],
+        "space": {"type": "box", "low": [0.0], "high": [1.0], "names": ["other"]},
+    }
+    for key, value in wrong.items():
+        variants[f"{key}={value!r}"] = {**copy.deepcopy(state), key: value}
+    variants["not a dict"] = list(state.items())  # type: ignore[assignment]
+    return variants
+
+
 def check_sampler(factory: Callable[[int], TaskSampler], iterations: int = 4) -> None:
     """Raise AssertionError if the sampler built by `factory(seed)` breaks the contract.
 
     Checks: shapes and dtype of `sample()`, tasks inside the space, weights shape and sign,
-    evaluation and update counters, same seed -> same tasks, and that a sampler restored from
-    `state_dict()` proposes exactly what the original proposes next.
+    evaluation and update counters, same seed -> same tasks, that a sampler restored from
+    `state_dict()` proposes exactly what the original proposes next, that an empty batch is a
+    no-op, and that a rejected `update` or `load_state_dict` leaves the sampler unchanged.
     """
     sampler = factory(0)
     space = sampler.space
@@ -95,3 +143,36 @@ def check_sampler(factory: Callable[[int], TaskSampler], iterations: int = 4) ->
         assert np.array_equal(first.update(a, ra), restored.update(b, ra))
     assert restored.num_evaluations == first.num_evaluations
     assert restored.num_updates == first.num_updates
+
+    # `first` and `second` are twins from here on: whatever `first` rejects or ignores must not
+    # make it diverge from `second`
+    second.load_state_dict(copy.deepcopy(first.state_dict()))
+    before = copy.deepcopy(first.state_dict())
+    empty = first.update(np.zeros((0, space.dim)), np.zeros(0))
+    assert isinstance(empty, np.ndarray) and empty.shape == (0,), "empty batch: empty weights"
+    assert states_equal(first.state_dict(), before), "an empty batch changed the sampler"
+    tasks = first.sample()
+    bad_risks = _synthetic_risk(tasks, space)
+    bad_risks[0] = np.nan
+    try:
+        first.update(tasks, bad_risks)
+    except PDTSError:
+        pass
+    else:
+        raise AssertionError("update() accepted a NaN risk")
+    for label, bad in corrupted_states(copy.deepcopy(first.state_dict())).items():
+        snapshot = copy.deepcopy(first.state_dict())
+        try:
+            first.load_state_dict(bad)
+        except PDTSError:
+            pass
+        else:
+            raise AssertionError(f"load_state_dict accepted a state {label}")
+        assert states_equal(first.state_dict(), snapshot), (
+            f"a rejected state {label} changed the sampler")
+    twin_tasks = second.sample()
+    assert np.array_equal(tasks, twin_tasks), "a rejected call changed what the sampler proposes"
+    risks = _synthetic_risk(tasks, space)
+    assert np.array_equal(first.update(tasks, risks), second.update(twin_tasks, risks))
+    assert np.array_equal(first.sample(), second.sample()), (
+        "a rejected call changed what the sampler learned")

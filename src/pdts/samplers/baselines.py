@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from pdts.errors import InputDataError
+from pdts.errors import check_real
 from pdts.samplers.base import TaskSampler
 from pdts.seeding import SeedLike
 from pdts.spaces import TaskSpace
@@ -43,9 +43,7 @@ class DRM(TaskSampler):
         self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None, alpha: float = 0.5
     ) -> None:
         super().__init__(space, batch_size, seed=seed)
-        if not isinstance(alpha, (int, float)) or not 0.0 <= alpha < 1.0:
-            raise InputDataError(f"`alpha` must be in [0, 1); got {alpha!r}")
-        self.alpha = float(alpha)
+        self.alpha = check_real(alpha, "alpha", low=0.0, high=1.0, high_open=True)
 
     @property
     def evaluations_per_sample(self) -> int:
@@ -77,15 +75,16 @@ class GDRM(TaskSampler):
         self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None, eta: float = 1.0
     ) -> None:
         super().__init__(space, batch_size, seed=seed)
-        if not isinstance(eta, (int, float)) or not math.isfinite(eta):
-            raise InputDataError(f"`eta` must be a finite number; got {eta!r}")
-        self.eta = float(eta)
+        self.eta = check_real(eta, "eta")
 
     def _propose(self) -> np.ndarray:
         return self.space.sample(self.batch_size, self._rng)
 
     def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
-        logits = self.eta * risks
-        logits = logits - logits.max()  # stable softmax
+        # shift by the risk that gets the largest logit *before* scaling: eta * risk itself may
+        # overflow, while eta * (risk - best) is <= 0 and at worst -inf (weight 0)
+        best = risks.max() if self.eta >= 0 else risks.min()
+        with np.errstate(over="ignore"):
+            logits = self.eta * (risks - best)
         weights = np.exp(logits)
         return tasks.shape[0] * weights / weights.sum()
