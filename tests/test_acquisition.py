@@ -1,36 +1,60 @@
+"""Acquisitions against hand-computed values, on a stub model whose posterior draws are fixed."""
+
+import math
+
 import numpy as np
+import pytest
 import torch
 
 import pdts
-from pdts.risk_learner import RiskLearner, RiskLearnerConfig
+
+# three joint draws over four candidates (rows are functions, columns candidates)
+DRAWS = torch.tensor([[1.0, 2.0, 0.0, 5.0],
+                      [3.0, 2.0, 0.0, -1.0],
+                      [5.0, 2.0, 3.0, 2.0]])
 
 
-def _model():
-    model = RiskLearner(2, RiskLearnerConfig(), torch.Generator().manual_seed(0))
-    x = np.random.default_rng(0).random((16, 2))
-    model.fit(x, x.sum(1), torch.Generator().manual_seed(0))
-    return model
+class FixedDraws:
+    """A risk model stub: `sample` returns the first `m` rows of DRAWS and records its calls."""
+
+    def __init__(self):
+        self.calls = []
+
+    def sample(self, x, num_samples, generator):
+        self.calls.append((np.asarray(x).shape, num_samples, generator))
+        return DRAWS[:num_samples].clone()
+
+    sample_risks = sample  # the name the neural process used before the risk-model interface
 
 
-def test_ucb_is_mean_plus_k_std_of_joint_draws():
-    model, x = _model(), np.random.default_rng(1).random((30, 2))
-    draws = model.sample_risks(x, 20, torch.Generator().manual_seed(7)).double()
-    expected = draws.mean(0) + 3.0 * draws.std(0)
-    got = pdts.UpperConfidenceBound(1.0, 3.0, 20)(model, x, torch.Generator().manual_seed(7))
-    assert np.allclose(got, expected.numpy(), atol=1e-6)
+CANDIDATES = np.zeros((4, 2))
 
 
-def test_posterior_sampling_is_one_draw():
-    model, x = _model(), np.random.default_rng(1).random((30, 2))
-    draw = model.sample_risks(x, 1, torch.Generator().manual_seed(7))[0].double().numpy()
-    got = pdts.PosteriorSampling()(model, x, torch.Generator().manual_seed(7))
-    assert np.allclose(got, draw)
-    other = pdts.PosteriorSampling()(model, x, torch.Generator().manual_seed(8))
-    assert not np.allclose(got, other)  # a different z is a different function
+def test_ucb_is_mean_plus_k_unbiased_std():
+    # column means 3, 2, 1, 2; unbiased stds 2, 0, sqrt(3), 3
+    model, gen = FixedDraws(), torch.Generator()
+    got = pdts.UpperConfidenceBound(1.0, 3.0, 3)(model, CANDIDATES, gen)
+    assert got.dtype == np.float64
+    assert np.allclose(got, [3 + 6, 2 + 0, 1 + 3 * math.sqrt(3), 2 + 9])
+    got = pdts.UpperConfidenceBound(0.5, 0.0, 2)(model, CANDIDATES, gen)
+    assert np.allclose(got, [1.0, 1.0, 0.0, 1.0])  # half the mean of the first two draws
+    assert model.calls[0] == ((4, 2), 3, gen)
+
+
+def test_posterior_sampling_scores_with_one_joint_draw():
+    model, gen = FixedDraws(), torch.Generator()
+    got = pdts.PosteriorSampling()(model, CANDIDATES, gen)
+    assert np.array_equal(got, [1.0, 2.0, 0.0, 5.0]) and got.dtype == np.float64
+    assert model.calls == [((4, 2), 1, gen)]  # exactly one draw, from the caller's generator
 
 
 def test_posterior_mean():
-    model, x = _model(), np.random.default_rng(1).random((30, 2))
-    draws = model.sample_risks(x, 20, torch.Generator().manual_seed(7))
-    got = pdts.PosteriorMean(20)(model, x, torch.Generator().manual_seed(7))
-    assert np.allclose(got, draws.mean(0).numpy(), atol=1e-6)
+    got = pdts.PosteriorMean(3)(FixedDraws(), CANDIDATES, torch.Generator())
+    assert np.allclose(got, [3.0, 2.0, 1.0, 2.0])
+
+
+@pytest.mark.parametrize("make", [lambda: pdts.UpperConfidenceBound(num_samples=1),
+                                  lambda: pdts.PosteriorMean(0)])
+def test_too_few_draws_are_rejected(make):
+    with pytest.raises(pdts.InputDataError, match="`num_samples` must be"):
+        make()

@@ -117,9 +117,23 @@ def test_proposition_2_topk_concentrates_diversity_keeps_coverage():
 
 
 def test_selectors_used_by_samplers():
-    points, scores = _instance(3)
-    unit = points
-    assert np.array_equal(pdts.TopK()(points, unit, scores, 5), pdts.top_k(scores, 5))
-    div = pdts.Diverse(2.0, objective="min", coords="raw")
-    assert np.array_equal(div(points, unit, scores, 5),
-                          pdts.select_diverse(points, scores, 5, 2.0, objective="min"))
+    # raw and unit coordinates must differ, or a swap of the two would go unnoticed
+    space = pdts.Box([0.0, 100.0], [1.0, 1000.0])
+    pool = space.sample(40, np.random.default_rng(3))
+    unit = space.to_unit(pool)
+    scores = np.random.default_rng(4).normal(size=40)
+    assert np.array_equal(pdts.TopK()(pool, unit, scores, 5), pdts.top_k(scores, 5))
+    raw_pick = pdts.Diverse(2.0, objective="min", coords="raw")(pool, unit, scores, 5)
+    unit_pick = pdts.Diverse(2.0, objective="min", coords="unit")(pool, unit, scores, 5)
+    assert np.array_equal(raw_pick, pdts.select_diverse(pool, scores, 5, 2.0, objective="min"))
+    assert np.array_equal(unit_pick, pdts.select_diverse(unit, scores, 5, 2.0, objective="min"))
+    assert not np.array_equal(raw_pick, unit_pick)
+
+
+def test_score_scale_weighs_scores_against_diversity():
+    # one point far from a tight cluster: with the scores ignored (score_scale=0) the far point
+    # is picked second; with heavily weighted scores the best-scored cluster members win
+    points = np.array([[0.0, 0.0], [0.01, 0.0], [0.0, 0.01], [1.0, 1.0]])
+    scores = np.array([3.0, 2.0, 1.9, 0.0])
+    assert pdts.select_diverse(points, scores, 2, 1.0, score_scale=0.0).tolist() == [0, 3]
+    assert pdts.select_diverse(points, scores, 2, 1.0, score_scale=100.0).tolist() == [0, 1]
