@@ -64,7 +64,8 @@ class Benchmark(ABC):
                 f"`method` must be one of {available_samplers()}; got {method!r}"
             )
         if preset not in self.presets:
-            raise InputDataError(f"`preset` must be one of {list(self.presets)}; got {preset!r}")
+            raise UnknownNameError(
+                f"`preset` must be one of {list(self.presets)}; got {preset!r}")
         config = self.config_class().to_dict()
         config.update(copy.deepcopy(self.preset_values(method, preset)))
         config.update(benchmark=self.name, method=method, seed=seed, preset=preset)

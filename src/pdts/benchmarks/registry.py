@@ -7,7 +7,7 @@ import importlib
 from pdts.benchmarks.base import Benchmark
 from pdts.errors import UnknownNameError
 
-_BENCHMARKS = {
+_BENCHMARKS: dict[str, str | type[Benchmark]] = {
     "sinusoid-v0": "pdts.benchmarks.sinusoid:SinusoidBenchmark",
     "lunarlander-dr-v0": "pdts.benchmarks.dr:LunarLanderDRBenchmark",
     "pusher-dr-v0": "pdts.benchmarks.dr:PusherDRBenchmark",
@@ -25,8 +25,9 @@ def available_benchmarks() -> list[str]:
     return list(_BENCHMARKS)
 
 
-def register_benchmark(name: str, target: str, alias: str | None = None) -> None:
-    """Add a benchmark given as "module:Class" (used by the DR benchmarks and by users)."""
+def register_benchmark(name: str, target: str | type[Benchmark], alias: str | None = None
+                       ) -> None:
+    """Add a benchmark, given as "module:Class" (imported on first use) or as the class."""
     _BENCHMARKS[name] = target
     if alias:
         _ALIASES[alias] = name
@@ -39,5 +40,8 @@ def get_benchmark(name: str) -> Benchmark:
             f"`benchmark` must be one of {available_benchmarks()} (or an alias in "
             f"{sorted(_ALIASES)}); got {name!r}"
         )
-    module, _, attr = _BENCHMARKS[key].partition(":")
+    target = _BENCHMARKS[key]
+    if not isinstance(target, str):
+        return target()
+    module, _, attr = target.partition(":")
     return getattr(importlib.import_module(module), attr)()
