@@ -10,17 +10,23 @@ from pathlib import Path
 
 import pytest
 
-from pdts.benchmarks.registry import get_benchmark
-from pdts.cli import main as cli_main
-from pdts.runs import RunDir
+pytest.importorskip("gymnasium")
+pytest.importorskip("stable_baselines3")
+
+from pdts.benchmarks.dr import DRExperiment, make_dr_env  # noqa: E402
+from pdts.benchmarks.registry import get_benchmark  # noqa: E402
+from pdts.cli import main as cli_main  # noqa: E402
+from pdts.errors import InputDataError  # noqa: E402
+from pdts.runs import RunDir  # noqa: E402
+from pdts.samplers import available_samplers, make_sampler, method_info  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ["total_steps=600", "eval_every_steps=300", "log_every_steps=150", "n_envs=3",
         "td3.learning_starts=100", "td3.net_arch=[16,16]", "td3.batch_size=32",
         "validation_tasks=5", "eval_episodes=1", "eval_parallel=5", "max_episode_steps=40",
         "batch_size=4"]
-RESULT_KEYS = {"benchmark", "method", "label", "seed", "final", "final_test_per_task",
-               "higher_is_better", "env_steps_total", "env_steps_trained", "timing", "selected"}
+RESULT_KEYS = {"benchmark", "method", "label", "seed", "preset", "final", "final_per_task",
+               "selected", "evaluations", "budget", "timing", "metadata", "extra"}
 EVAL_KEYS = {"iteration", "kind", "env_steps_total", "env_steps_trained", "test_mean",
              "test_cvar0.5", "test_cvar0.7", "test_cvar0.9"}
 
@@ -36,12 +42,16 @@ def check_run(run: Path, method: str, total: int = 600) -> dict:
     result = json.loads((run / "result.json").read_text())
     assert RESULT_KEYS <= set(result)
     assert result["method"] == method and result["label"] == method
-    assert result["higher_is_better"] is True and result["selected"] is None
-    assert len(result["final_test_per_task"]) == 5
-    assert result["env_steps_trained"] >= total
-    assert result["env_steps_total"] >= result["env_steps_trained"]
+    meta = result["metadata"]
+    assert meta["metric"]["higher_is_better"] is True and result["selected"] is None
+    assert meta["budget_unit"] == "env steps" and meta["axis_names"] == ["main_engine_power"]
+    assert len(result["final_per_task"]) == 5 and result["budget"] == total
+    extra = result["extra"]
+    assert extra["env_steps_trained"] >= total
+    assert extra["env_steps_total"] >= extra["env_steps_trained"]
     assert EVAL_KEYS <= set(result["final"])
-    assert len(result["ood"]["main_engine_power"]) == 23 == len(result["ood"]["mean_return"])
+    assert len(meta["ood"]["values"]) == 23 == len(meta["ood"]["per_value"])
+    assert meta["ood"]["training_range"] == [4.0, 20.0]
     records = RunDir(run).read_metrics()
     iterations = [r["iteration"] for r in records]
     assert iterations == sorted(iterations) and all(isinstance(i, int) for i in iterations)
@@ -51,32 +61,60 @@ def check_run(run: Path, method: str, total: int = 600) -> dict:
     assert len({r["iteration"] for r in evals}) == len(evals)
     trains = [r for r in records if r["kind"] == "train"]
     assert trains and all("evaluations" in r and "episode_return" in r for r in trains)
+    assert meta["pearson"] == any("pearson" in r for r in trains)
     return result
 
 
-def test_configs_follow_the_authors_dr_settings():
+@pytest.mark.parametrize("preset", ["default", "paper-methods", "paper"])
+def test_risk_model_methods_get_large_batches_and_a_warm_up(preset):
+    for name in ("lunarlander", "pusher", "ergoreacher"):
+        bench = get_benchmark(name)
+        for method in available_samplers():
+            config = bench.resolve(method, 0, preset=preset)
+            risk = method_info(method).trains_risk_model
+            assert config["batch_size"] == (100 if risk else 10)
+            assert (config["warmup_fraction"] > 0) == risk
+
+
+def _experiment(bench, method, preset, **overrides):
+    config = bench.resolve(method, 0, preset=preset, overrides={
+        "n_envs": 2, "validation_tasks": 2, "td3.net_arch": [8], **overrides})
+    return DRExperiment(bench.config_class.from_dict(config))
+
+
+def test_paper_preset_runs_the_authors_env_and_update_rate():
     lunar = get_benchmark("lunarlander")
-    assert lunar.resolve("erm", 0)["env_id"] == "pdts/LunarLanderDR-v0"
-    paper = lunar.resolve("pdts", 0, preset="paper")
-    assert paper["env_id"] == "pdts/LunarLanderDR-authors-v0"
-    assert paper["td3"]["gradient_steps"] == 10
-    assert paper["sampler"]["gamma"] == 8.0 and paper["sampler"]["pool_ratio"] == 64.0
-    assert paper["sampler"]["objective"] == "min" and paper["batch_size"] == 100
-    assert paper["warmup_fraction"] == 0.1 and paper["total_steps"] == 2_000_000
-    assert paper["sampler"]["risk_learner"]["lr"] == 5e-3
-    td3 = lunar.resolve("erm", 0)["td3"]
-    assert td3["net_arch"] == [256, 256] and td3["learning_rate"] == 3e-4
-    assert td3["batch_size"] == 256 and td3["policy_delay"] == 2
-    assert lunar.resolve("gdrm", 0, preset="paper")["sampler"]["eta"] == 0.01
-    assert lunar.resolve("drm", 0)["batch_size"] == 10
-    pusher, ergo = get_benchmark("pusher"), get_benchmark("ergoreacher")
-    assert pusher.resolve("mpts", 0)["sampler"]["pool_ratio"] == 5.0
-    assert ergo.resolve("mpts", 0)["sampler"]["pool_ratio"] == 25.0
-    assert lunar.resolve("mpts", 0)["sampler"]["random_fraction"] == 0.5
-    assert pusher.resolve("pdts", 0)["sampler"]["gamma"] == 0.05
-    assert ergo.resolve("pdts", 0)["eval_every_steps"] == 25_000
-    assert lunar.resolve("pdts", 0)["eval_every_steps"] == 50_000
-    assert not pusher.resolve("erm", 0)["ood_eval"]
+    rates = {}
+    for preset in ("paper-methods", "paper"):
+        config = lunar.resolve("erm", 0, preset=preset)
+        env = make_dr_env(config["env_id"])
+        assert env.unwrapped.side_engine_power == (6.0 if preset == "paper" else 0.6)
+        env.close()
+        exp = _experiment(lunar, "erm", preset, n_envs=config["n_envs"])
+        rates[preset] = exp.callback.updates_per_transition
+        exp.close()
+    assert rates == {"paper-methods": 0.1, "paper": 1.0}  # per 10 transitions: 1 vs 10
+
+
+def test_default_preset_builds_samplers_with_library_defaults():
+    pusher = get_benchmark("pusher")
+    for method in ("pdts", "mpts"):
+        default = _experiment(pusher, method, "default")
+        authors = _experiment(pusher, method, "paper-methods")
+        own = make_sampler(method, default.space, batch_size=100, seed=0)
+        assert default.callback.sampler.pool_size == own.pool_size
+        assert authors.callback.sampler.pool_size != own.pool_size  # per-benchmark pools
+        default.close()
+        authors.close()
+
+
+@pytest.mark.parametrize("key, value", [
+    ("td3.gamma", 1.5), ("n_envs", 0), ("budget_counts", "all"), ("warmup_fraction", 1),
+    ("vec_env", "fork"), ("max_episode_steps", 0), ("total_steps", 2.5), ("td3.net_arch", 64),
+])
+def test_bad_values_are_rejected_before_anything_runs(key, value):
+    with pytest.raises(InputDataError, match=f"`{key}`"):
+        get_benchmark("lunarlander").resolve("erm", 0, overrides={key: value})
 
 
 def test_cli_subprocess_run_writes_the_documented_result(tmp_path):
@@ -85,7 +123,7 @@ def test_cli_subprocess_run_writes_the_documented_result(tmp_path):
                           capture_output=True, text=True, timeout=120, env=env, check=False)
     assert proc.returncode == 0, proc.stderr
     result = check_run(tmp_path / "pdts" / "seed0", "pdts")
-    assert result["env_steps_total"] == result["env_steps_trained"]
+    assert result["extra"]["env_steps_total"] == result["extra"]["env_steps_trained"]
     records = RunDir(tmp_path / "pdts" / "seed0").read_metrics()
     assert any("pearson" in r for r in records if r["kind"] == "train")
 
@@ -95,7 +133,7 @@ def test_every_method_runs_end_to_end(tmp_path, method):
     assert cli_main(cli_args(method, tmp_path)) == 0
     result = check_run(tmp_path / method / "seed0", method)
     if method == "drm":  # interacts about twice as much as it trains on
-        assert result["env_steps_total"] > 1.5 * result["env_steps_trained"]
+        assert result["extra"]["env_steps_total"] > 1.5 * result["extra"]["env_steps_trained"]
 
 
 def _iterations(run: RunDir, kind: str) -> list[int]:
@@ -123,8 +161,8 @@ def test_interrupted_run_resumes_to_the_same_budget(tmp_path, monkeypatch):
     assert calls == [150] and not cut.finished
     assert cli_main(cli_args("erm", tmp_path / "cut", extra) + ["--resume"]) == 0
     result = cut.read_result()
-    assert result["env_steps_total"] == result["env_steps_trained"] == 600
-    assert result["timing"]["resumes"] == 1
+    assert result["extra"]["env_steps_total"] == result["extra"]["env_steps_trained"] == 600
+    assert result["resumes"] == 1
     assert _iterations(cut, "eval") == _iterations(full, "eval") == [0, 150, 300, 450, 600]
     assert _iterations(cut, "train") == _iterations(full, "train")
 
@@ -149,7 +187,7 @@ def test_drm_run_killed_between_checkpoints_resumes_with_a_clean_stream(tmp_path
     assert 0 < checkpoint_at < max(r["iteration"] for r in run.read_metrics())
     assert cli_main(cli_args("drm", tmp_path, extra) + ["--resume"]) == 0
     result = run.read_result()
-    assert result["env_steps_trained"] >= 600 and result["timing"]["resumes"] == 1
+    assert result["extra"]["env_steps_trained"] >= 600 and result["resumes"] == 1
     records = run.read_metrics()
     iterations = [r["iteration"] for r in records]
     assert iterations == sorted(iterations)

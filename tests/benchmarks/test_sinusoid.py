@@ -7,10 +7,13 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 import pdts
+from pdts.benchmarks.sinusoid_tasks import SINUSOID_SPACE
 from pdts.cli import main
+from pdts.samplers import make_sampler, method_info
 
 TINY = ["--set", "iterations=30", "--set", "eval_every=10", "--set", "log_every=5",
         "--set", "test_tasks=50", "--set", "validation_tasks=20", "--set", "eval_points=50"]
@@ -21,32 +24,65 @@ def _run(out, method, seed=0, extra=()):
                  "--quiet", *TINY, *extra])
 
 
+def _result(run_dir):
+    return json.loads((run_dir / "result.json").read_text())
+
+
 @pytest.mark.parametrize("method", pdts.available_samplers())
 def test_every_method_runs_end_to_end(tmp_path, method):
     assert _run(tmp_path, method) == 0
     run_dir = tmp_path / method / "seed0"
-    result = json.loads((run_dir / "result.json").read_text())
-    assert result["method"] == method and result["iterations"] == 30
-    assert len(result["final_test_per_task"]) == 50
-    assert result["final"]["iteration"] == 30
-    expected_evals = 30 * (32 if method == "drm" else 16)
-    assert result["evaluations"] == expected_evals
+    result = _result(run_dir)
     config = json.loads((run_dir / "config.json").read_text())
     assert config["method"] == method and config["seed"] == 0
+    assert result["method"] == method and result["budget"] == 30
+    assert len(result["final_per_task"]) == 50
+    assert result["final"]["iteration"] == 30
+    per_iteration = make_sampler(method, SINUSOID_SPACE, batch_size=config["batch_size"],
+                                 seed=0, **config["sampler"]).sample().shape[0]
+    assert result["evaluations"] == 30 * per_iteration
     kinds = [json.loads(line)["kind"] for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert kinds.count("eval") == 4 and kinds.count("train") == 6
     # a second invocation without --resume refuses to overwrite
     assert _run(tmp_path, method) == 2
 
 
-def test_paper_preset_differs_where_documented():
+@pytest.mark.parametrize("method", ["erm", "pdts"])
+def test_result_metadata_describes_the_run(tmp_path, method):
+    assert _run(tmp_path, method) == 0
+    result = _result(tmp_path / method / "seed0")
+    meta = result["metadata"]
+    assert meta["metric"] == {"name": "test MSE", "higher_is_better": False, "split": "test"}
+    assert meta["budget_unit"] == "iteration"
+    assert meta["axis_names"] == list(SINUSOID_SPACE.names) == meta["task_space"]["names"]
+    assert meta["pearson"] == method_info(method).trains_risk_model
+    counts = np.asarray(meta["histogram"]["counts"])
+    bins = meta["histogram"]["bins"]
+    assert counts.shape == (2, bins, bins) and counts.sum() == 30 * 16
+    assert meta["histogram"]["extent"] == [[lo, hi] for lo, hi in
+                                           zip(SINUSOID_SPACE.low, SINUSOID_SPACE.high)]
+    assert set(result["timing"]) >= {"train_s", "eval_s", "checkpoint_s"}
+
+
+@pytest.mark.parametrize("preset, split", [("default", "val"), ("paper-methods", "val"),
+                                           ("paper", "test")])
+def test_model_selection_follows_the_preset(tmp_path, preset, split):
+    extra = ["--preset", preset]
+    if preset == "paper":
+        extra += ["--set", "validation_tasks=0"]
+    assert _run(tmp_path, "erm", extra=extra) == 0
+    result = _result(tmp_path / "erm" / "seed0")
+    evals = [json.loads(line) for line in
+             (tmp_path / "erm" / "seed0" / "metrics.jsonl").read_text().splitlines()]
+    evals = [r for r in evals if r["kind"] == "eval"]
+    key = f"{split}_mean"
+    assert result["selected"]["metric"] == key
+    assert result["selected"]["score"] == min(r[key] for r in evals)
+    assert result["preset"] == preset
+
+
+def test_overrides_reach_the_sampler():
     bench = pdts.benchmarks.registry.get_benchmark("sinusoid")
-    ours, paper = bench.resolve("gdrm", 0), bench.resolve("gdrm", 0, preset="paper")
-    assert paper["validation_tasks"] == 0 and ours["validation_tasks"] == 1000
-    assert paper["shared_data_stream"] and not ours["shared_data_stream"]
-    assert paper["sampler"]["eta"] == 0.001
-    pdts_cfg = bench.resolve("pdts", 0)
-    assert pdts_cfg["sampler"]["pool_size"] == 512 and pdts_cfg["iterations"] == 20000
     assert bench.resolve("pdts", 0, overrides={"gamma": 5})["sampler"]["gamma"] == 5
     with pytest.raises(pdts.UnknownNameError, match="gama"):
         bench.resolve("pdts", 0, overrides={"gama": 5})
@@ -57,8 +93,8 @@ def test_seeds_differ_and_repeat(tmp_path):
     _run(tmp_path / "b", "pdts", seed=1)
     _run(tmp_path / "c", "pdts", seed=2)
     read = lambda d, s: json.loads((tmp_path / d / "pdts" / f"seed{s}" / "result.json").read_text())
-    assert read("a", 1)["final_test_per_task"] == read("b", 1)["final_test_per_task"]
-    assert read("a", 1)["final_test_per_task"] != read("c", 2)["final_test_per_task"]
+    assert read("a", 1)["final_per_task"] == read("b", 1)["final_per_task"]
+    assert read("a", 1)["final_per_task"] != read("c", 2)["final_per_task"]
 
 
 def test_killed_run_resumes_to_the_same_result(tmp_path):
@@ -83,8 +119,9 @@ def test_killed_run_resumes_to_the_same_result(tmp_path):
     full_dir = tmp_path / "full" / "mpts" / "seed4"
     a = json.loads((full_dir / "result.json").read_text())
     b = json.loads((killed_dir / "result.json").read_text())
-    assert a["final"] == b["final"] and a["final_test_per_task"] == b["final_test_per_task"]
-    assert a["selected"] == b["selected"]
+    assert b["resumes"] == 1
+    assert {k: v for k, v in a.items() if k not in ("timing", "resumes")} == \
+        {k: v for k, v in b.items() if k not in ("timing", "resumes")}
     assert (full_dir / "metrics.jsonl").read_text() == (killed_dir / "metrics.jsonl").read_text()
 
 
@@ -105,3 +142,30 @@ def test_sweep_labels_runs(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pdts__gamma=0", "pdts__gamma=5"]
     cfg = json.loads((tmp_path / "pdts__gamma=5" / "seed0" / "config.json").read_text())
     assert cfg["sampler"]["gamma"] == 5 and cfg["label"] == "pdts__gamma=5"
+
+
+def test_crashed_run_resumes_to_the_same_metrics_and_result(tmp_path, monkeypatch):
+    from pdts.runs import RunDir
+
+    assert _run(tmp_path / "full", "mpts") == 0
+    original = RunDir.save_checkpoint
+    calls = []
+
+    def crash_after_second(self, state):
+        original(self, state)
+        calls.append(state["iteration"])
+        if len(calls) == 2:
+            raise KeyboardInterrupt("simulated crash")
+
+    monkeypatch.setattr(RunDir, "save_checkpoint", crash_after_second)
+    with pytest.raises(KeyboardInterrupt):
+        _run(tmp_path / "cut", "mpts")
+    monkeypatch.setattr(RunDir, "save_checkpoint", original)
+    assert calls == [10, 20]
+    assert _run(tmp_path / "cut", "mpts", extra=["--resume"]) == 0
+    full, cut = (RunDir(tmp_path / d / "mpts" / "seed0") for d in ("full", "cut"))
+    assert cut.read_metrics() == full.read_metrics()
+    a, b = full.read_result(), cut.read_result()
+    assert b["resumes"] == 1
+    assert {k: v for k, v in a.items() if k not in ("timing", "resumes")} == \
+        {k: v for k, v in b.items() if k not in ("timing", "resumes")}

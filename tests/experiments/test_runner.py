@@ -1,0 +1,186 @@
+"""The shared runner: schedule, selection, checkpoints and resume, on a tiny toy experiment."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pdts.experiments import Evaluation, Metric, Schedule, run, summarise
+from pdts.runs import RunDir
+
+RESULT_KEYS = {"benchmark", "method", "label", "seed", "preset", "final", "final_per_task",
+               "selected", "evaluations", "budget", "timing", "metadata", "resumes", "extra"}
+
+
+class Toy:
+    """A weight that drifts down noisily; its per-task 'losses' are functions of the weight."""
+
+    def __init__(self, budget=10, eval_every=4, log_every=3, granule=1, higher=False,
+                 selection="val_mean"):
+        self.schedule = Schedule(budget, eval_every, log_every)
+        self.metric = Metric("toy loss", higher_is_better=higher, split="test")
+        self.selection = selection
+        self.granule = granule
+        self.rng = np.random.default_rng(7)
+        self.n, self.w, self.steps = 0, 5.0, 0
+        self.closed = False
+
+    def counter(self):
+        return self.n
+
+    def train(self, until):
+        while self.n < until:
+            self.n += self.granule
+            self.steps += 1
+            self.w = 0.8 * self.w + float(self.rng.normal(0.0, 1.0))
+
+    def train_record(self):
+        return {"w": self.w}
+
+    def evaluate(self):
+        return Evaluation({"test": np.array([self.w, self.w + 1.0, 2 * self.w]),
+                           "val": np.array([abs(self.w - 1.0)])}, extra={"steps": self.steps})
+
+    def finish(self):
+        return {"evaluations": self.steps, "extra": {"w": self.w}}
+
+    def metadata(self):
+        return {"metric": dataclasses.asdict(self.metric), "budget_unit": "iteration",
+                "task_space": None, "axis_names": [], "ood": None, "histogram": None}
+
+    def timers(self):
+        return {"toy": 0.0}
+
+    def state_dict(self):
+        return {"n": self.n, "w": self.w, "steps": self.steps,
+                "rng": self.rng.bit_generator.state}
+
+    def load_state_dict(self, state):
+        self.n, self.w, self.steps = state["n"], state["w"], state["steps"]
+        self.rng.bit_generator.state = state["rng"]
+
+    def close(self):
+        self.closed = True
+
+
+CONFIG = {"benchmark": "toy", "method": "erm", "seed": 0, "preset": "default", "label": ""}
+
+
+def _run(path, **kwargs):
+    toy = Toy(**kwargs)
+    result = run(lambda: toy, CONFIG, RunDir(path))
+    return toy, result, RunDir(path).read_metrics()
+
+
+def _at(records, kind):
+    return [r["iteration"] for r in records if r["kind"] == kind]
+
+
+def test_schedule_evaluates_at_zero_every_n_and_at_the_end(tmp_path):
+    toy, result, records = _run(tmp_path, budget=10, eval_every=4, log_every=3)
+    assert _at(records, "eval") == [0, 4, 8, 10]
+    assert _at(records, "train") == [3, 6, 9]
+    assert result["final"] == [r for r in records if r["kind"] == "eval"][-1]
+    assert result["budget"] == 10 and toy.steps == 10 and toy.closed
+    assert RunDir(tmp_path).load_checkpoint()["iteration"] == 10
+
+
+def test_schedule_with_an_overshooting_counter(tmp_path):
+    # the counter moves 3 at a time: events fire at the first counter past each point
+    _, result, records = _run(tmp_path, budget=10, eval_every=4, log_every=5, granule=3)
+    assert _at(records, "eval") == [0, 6, 9, 12]
+    assert _at(records, "train") == [6, 12]
+    assert result["final"]["iteration"] == 12
+
+
+def test_eval_record_summarises_every_split_with_the_metric_direction(tmp_path):
+    for higher in (False, True):
+        _, result, records = _run(tmp_path / str(higher), higher=higher)
+        final = result["final"]
+        per_task = result["final_per_task"]
+        assert len(per_task) == 3 and final["steps"] == 10
+        for key, value in summarise(per_task, "test", higher_is_better=higher).items():
+            assert final[key] == pytest.approx(value)
+        assert {"val_mean", "val_cvar0.9"} <= set(final)
+
+
+@pytest.mark.parametrize("higher", [False, True])
+def test_model_selection_keeps_the_best_evaluation(tmp_path, higher):
+    _, result, records = _run(tmp_path, higher=higher, budget=40, eval_every=4)
+    evals = [r for r in records if r["kind"] == "eval"]
+    pick = max if higher else min
+    best = pick(evals, key=lambda r: r["val_mean"])
+    selected = result["selected"]
+    assert selected["metric"] == "val_mean" and selected["iteration"] == best["iteration"]
+    assert selected["score"] == best["val_mean"] and selected["metrics"] == best
+    assert len(selected["per_task"]) == 3
+
+
+def test_no_selection_gives_null(tmp_path):
+    _, result, _ = _run(tmp_path, selection=None)
+    assert result["selected"] is None
+
+
+def test_result_schema(tmp_path):
+    _, result, _ = _run(tmp_path)
+    assert RESULT_KEYS <= set(result)
+    assert result["evaluations"] == 10 and result["resumes"] == 0
+    assert result["metadata"]["pearson"] is False
+    assert set(result["timing"]) == {"train_s", "eval_s", "checkpoint_s", "toy_s"}
+    assert RunDir(tmp_path).read_result() == result
+
+
+def _without_timing(result):
+    return {k: v for k, v in result.items() if k not in ("timing", "resumes")}
+
+
+@pytest.mark.parametrize("crash_at", [1, 2])
+def test_resume_equals_an_uninterrupted_run(tmp_path, monkeypatch, crash_at):
+    _, full, full_records = _run(tmp_path / "full", budget=20, eval_every=4, log_every=3)
+
+    original = RunDir.save_checkpoint
+    calls = []
+
+    def crash(self, state):
+        original(self, state)
+        calls.append(state["iteration"])
+        if len(calls) == crash_at:
+            raise KeyboardInterrupt("simulated crash")
+
+    monkeypatch.setattr(RunDir, "save_checkpoint", crash)
+    cut = RunDir(tmp_path / "cut")
+    with pytest.raises(KeyboardInterrupt):
+        run(lambda: Toy(budget=20, eval_every=4, log_every=3), CONFIG, cut)
+    monkeypatch.setattr(RunDir, "save_checkpoint", original)
+    assert not cut.finished
+    resumed = run(lambda: Toy(budget=20, eval_every=4, log_every=3), CONFIG, cut, resume=True)
+    assert resumed["resumes"] == 1
+    assert _without_timing(resumed) == _without_timing(full)
+    assert cut.read_metrics() == full_records
+
+
+def test_a_run_cut_before_its_first_checkpoint_restarts_cleanly(tmp_path, monkeypatch):
+    _, full, full_records = _run(tmp_path / "full")
+    cut = RunDir(tmp_path / "cut")
+
+    def crash(self, state):
+        raise KeyboardInterrupt("simulated crash before the first checkpoint")
+
+    monkeypatch.setattr(RunDir, "save_checkpoint", crash)
+    with pytest.raises(KeyboardInterrupt):
+        run(lambda: Toy(), CONFIG, cut)
+    monkeypatch.undo()
+    resumed = run(lambda: Toy(), CONFIG, cut, resume=True)
+    assert cut.read_metrics() == full_records  # one iteration-0 evaluation, not two
+    assert _without_timing(resumed) == _without_timing(full)
+
+
+def test_progress_reports_integers_up_to_the_budget(tmp_path):
+    ticks = []
+    run(lambda: Toy(budget=10, eval_every=4, log_every=3), CONFIG, RunDir(tmp_path),
+        progress=lambda done, total: ticks.append((done, total)))
+    assert ticks[-1] == (10, 10)
+    assert all(isinstance(d, int) and t == 10 for d, t in ticks)
+    assert [d for d, _ in ticks] == sorted(d for d, _ in ticks)
