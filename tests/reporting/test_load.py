@@ -26,9 +26,10 @@ def test_reads_config_result_metrics_and_metadata(tmp_path):
 def test_empty_metrics_file_warns_and_keeps_the_run(tmp_path):
     run = _run(tmp_path)
     run.metrics_path.write_text("")
-    with pytest.warns(ReportWarning, match="metrics.jsonl is empty"):
+    with pytest.warns(ReportWarning, match="metrics.jsonl is empty") as caught:
         (loaded,) = load_runs(tmp_path)
     assert loaded.metrics == []
+    assert caught[0].filename == __file__  # points at the caller, not at reporting's insides
 
 
 def test_torn_or_short_metrics_warn_naming_the_file(tmp_path):

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import re
-import warnings
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -19,7 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from pdts.errors import MissingDependencyError
-from pdts.reporting.load import ReportWarning, Run
+from pdts.reporting.load import Run, warn
 from pdts.reporting.schema import record
 from pdts.seeding import numpy_rng, seed_sequence
 
@@ -126,9 +125,8 @@ def metric_columns(runs: list[Run], source: str = "final") -> list[str]:
     keys = [{k for k in (record(r.result, source) or {}) if pattern.match(k)} for r in runs]
     shared = set.intersection(*keys) if keys else set()
     if shared != set.union(*keys):
-        warnings.warn(f"runs of {runs[0].benchmark} logged different metrics in their {source} "
-                      f"evaluation; only the shared ones are tabled: {sorted(shared)}",
-                      ReportWarning, stacklevel=2)
+        warn(f"runs of {runs[0].benchmark} logged different metrics in their {source} "
+             f"evaluation; only the shared ones are tabled: {sorted(shared)}")
     cvars = sorted((k for k in shared if "cvar" in k), key=_alpha)
     return ([f"{split}_mean"] if f"{split}_mean" in shared else []) + cvars
 
@@ -253,15 +251,14 @@ def check_groups(groups: Groups) -> None:
     for bench, by_label in groups.items():
         directions = {r.meta.metric.higher_is_better for rs in by_label.values() for r in rs}
         if len(directions) > 1:
-            warnings.warn(f"runs of {bench} disagree on whether higher is better; the first "
-                          "run's direction is used for bold and CVaR", ReportWarning,
-                          stacklevel=2)
+            warn(f"runs of {bench} disagree on whether higher is better; the first "
+                 "run's direction is used for bold and CVaR")
         for label, runs in by_label.items():
             problem = _schedule_mismatch(runs)
             if problem:
-                warnings.warn(f"{bench} / {label}: runs logged different evaluation points "
-                              f"({problem}); curves are aligned by evaluation order and cut to "
-                              "the shortest run", ReportWarning, stacklevel=2)
+                warn(f"{bench} / {label}: runs logged different evaluation points "
+                     f"({problem}); curves are aligned by evaluation order and cut to "
+                     "the shortest run")
 
 
 def _schedule_mismatch(runs: list[Run]) -> str | None:

@@ -10,6 +10,7 @@ stays in the tables.
 from __future__ import annotations
 
 import json
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,18 @@ from pdts.runs import RunDir
 
 class ReportWarning(UserWarning):
     """Something in the runs that the report could not use in full."""
+
+
+_PACKAGE = str(Path(__file__).parent)
+
+
+def warn(message: str) -> None:
+    """Emit a `ReportWarning` attributed to the first caller outside this package, so it points
+    at the user's `write_report` call rather than at reporting's internals."""
+    level, frame = 2, sys._getframe(1)
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+        level, frame = level + 1, frame.f_back
+    warnings.warn(message, ReportWarning, stacklevel=level)
 
 
 @dataclass(frozen=True)
@@ -68,9 +81,8 @@ def read_run(path: str | Path) -> Run:
                            final_iteration=final.get("iteration") if final else None)
     meta = read_metadata(result, metrics, run_dir.result_path)
     if meta.legacy and result.get("ood"):
-        warnings.warn(f"{run_dir.result_path} has an out-of-distribution block but no "
-                      "`metadata` (an older result); its OOD plot is left out", ReportWarning,
-                      stacklevel=2)
+        warn(f"{run_dir.result_path} has an out-of-distribution block but no "
+             "`metadata` (an older result); its OOD plot is left out")
     return Run(run_dir.path, config, result, metrics, meta)
 
 
@@ -96,8 +108,7 @@ def read_metrics(path: Path, *, final_iteration: int | None = None) -> list[dict
     """
     if not path.exists() or path.stat().st_size == 0:
         what = "missing" if not path.exists() else "empty"
-        warnings.warn(f"{path} is {what}: this run has no learning curves", ReportWarning,
-                      stacklevel=3)
+        warn(f"{path} is {what}: this run has no learning curves")
         return []
     records, bad = [], []
     for number, line in enumerate(path.read_text().splitlines(), start=1):
@@ -110,13 +121,12 @@ def read_metrics(path: Path, *, final_iteration: int | None = None) -> list[dict
         elif line.strip():
             bad.append(number)
     if bad:
-        warnings.warn(f"{path}: skipped {len(bad)} unreadable line(s) (line "
-                      f"{', '.join(map(str, bad[:5]))}{', ...' if len(bad) > 5 else ''}); "
-                      "the file was cut short or damaged", ReportWarning, stacklevel=3)
+        warn(f"{path}: skipped {len(bad)} unreadable line(s) (line "
+             f"{', '.join(map(str, bad[:5]))}{', ...' if len(bad) > 5 else ''}); "
+             "the file was cut short or damaged")
     evals = [r["iteration"] for r in records if r.get("kind") == "eval" and "iteration" in r]
     if final_iteration is not None and (not evals or max(evals) < final_iteration):
         last = f"at iteration {max(evals)}" if evals else "before any evaluation"
-        warnings.warn(f"{path} ends {last}, but the final evaluation is at iteration "
-                      f"{final_iteration}: its learning curves are cut short", ReportWarning,
-                      stacklevel=3)
+        warn(f"{path} ends {last}, but the final evaluation is at iteration "
+             f"{final_iteration}: its learning curves are cut short")
     return records

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import io
 import math
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +19,7 @@ from pdts.metrics import cvar
 from pdts.reporting.aggregate import (
     Curve, curve, mean_se, metric_columns, sweeps, worst_tail,
 )
-from pdts.reporting.load import ReportWarning, Run
+from pdts.reporting.load import Run, warn
 from pdts.reporting.schema import Metadata, final_per_task, record
 from pdts.runs import atomic_write_bytes
 
@@ -61,8 +60,7 @@ def plot_benchmark(bench: str, by_label: dict[str, list[Run]], out: Path) -> dic
         if fig is not None:
             paths[f"{slug}_{name}"] = _save(plt, fig, out / f"{slug}_{name}.png")
     if figures["curves"] is None:
-        warnings.warn(f"{bench}: no run logged evaluations, so there are no learning curves",
-                      ReportWarning, stacklevel=2)
+        warn(f"{bench}: no run logged evaluations, so there are no learning curves")
     return paths
 
 
@@ -125,8 +123,8 @@ def _histograms(plt: Any, bench: str, by_label: dict[str, list[Run]], meta: Meta
         hists = [r.meta.histogram for r in rs if r.meta.histogram is not None]
         shapes = {h.counts.shape for h in hists}
         if len(shapes) > 1:
-            warnings.warn(f"{bench} / {label}: task histograms of different shapes "
-                          f"{sorted(shapes)}; left out", ReportWarning, stacklevel=3)
+            warn(f"{bench} / {label}: task histograms of different shapes "
+                 f"{sorted(shapes)}; left out")
         elif hists:
             counts = sum(h.counts for h in hists)
             if counts.sum() > 0:
@@ -182,8 +180,8 @@ def _ood(plt: Any, bench: str, by_label: dict[str, list[Run]], meta: Metadata) -
         if not sweeps_:
             continue
         if len({s.values for s in sweeps_}) > 1:
-            warnings.warn(f"{bench} / {label}: runs swept different OOD values; left out of "
-                          "the OOD plot", ReportWarning, stacklevel=3)
+            warn(f"{bench} / {label}: runs swept different OOD values; left out of "
+                 "the OOD plot")
             continue
         values = np.array([s.per_value for s in sweeps_])
         se = values.std(0, ddof=1) / math.sqrt(len(values)) if len(values) > 1 else None

@@ -1,4 +1,4 @@
-"""What a run's `result.json` says about how to present it (the `metadata` block of the result schema).
+"""How a run presents itself: the `metadata` block of `result.json` (the result schema).
 
 Every benchmark writes, next to its numbers, the metric's name and direction, the budget unit, the
 task space's axis names, and the optional extras (where the selected tasks fell, an
