@@ -1,7 +1,8 @@
 """The `pdts` command line: run one experiment, a grid of them, or report on finished runs.
 
     pdts list
-    pdts run sinusoid --method pdts --seed 0 --set iterations=2000 --out runs/quick
+    pdts list sinusoid --method pdts
+    pdts run sinusoid --method pdts --seed 0 --set iterations=2000 eval_every=200 --out runs/quick
     pdts grid sinusoid --methods erm pdts --seeds 0 1 --out runs/quick --resume
     pdts grid sinusoid --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2 --out runs/gamma
     pdts report runs/quick
@@ -13,9 +14,33 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from pdts.errors import InputDataError, PDTSError
+
+
+_RESERVED = ("benchmark", "method", "seed", "preset")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line error format of every other pdts error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"pdts: error: {message} (see `{self.prog} --help`)\n")
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    pass
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1; got {text!r}")
+    return value
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -24,15 +49,29 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     overrides: dict[str, Any] = {}
     if args.config:
         path = Path(args.config)
-        if not path.exists():
+        if not path.is_file():
             raise InputDataError(f"`--config` must be an existing JSON/TOML file; got {path}")
         text = path.read_text()
         if path.suffix == ".toml":
             import tomllib  # Python >= 3.11
 
-            overrides.update(tomllib.loads(text))
+            try:
+                loaded = tomllib.loads(text)
+            except tomllib.TOMLDecodeError as exc:
+                raise InputDataError(f"`--config` {path} must be valid TOML; {exc}") from exc
         else:
-            overrides.update(json.loads(text))
+            try:
+                loaded = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise InputDataError(
+                    f"`--config` {path} must be valid JSON; {exc.msg} at line {exc.lineno}"
+                ) from exc
+        if not isinstance(loaded, dict):
+            raise InputDataError(
+                f"`--config` {path} must hold an object of key: value overrides; got "
+                f"{type(loaded).__name__}"
+            )
+        overrides.update(loaded)
     for item in args.set or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
@@ -47,8 +86,10 @@ def _sweeps(items: list[str] | None) -> dict[str, list[Any]]:
     sweeps: dict[str, list[Any]] = {}
     for item in items or []:
         key, sep, values = item.partition("=")
-        if not sep or not values:
+        if not sep or not key or not values:
             raise InputDataError(f"`--sweep` must look like key=v1,v2,...; got {item!r}")
+        if key in sweeps:
+            raise InputDataError(f"`--sweep` must name each key once; got {key!r} twice")
         sweeps[key] = [parse_value(v) for v in values.split(",")]
     return sweeps
 
@@ -63,12 +104,47 @@ def _backend(args: argparse.Namespace):
     return LocalBackend(args.workers)
 
 
+def _settings(bench, method: str, preset: str) -> list[dict[str, Any]]:
+    """The benchmark's own description of its `--set` keys, or one read off its config."""
+    if hasattr(bench, "settings"):
+        return list(bench.settings(method, preset))
+    config = bench.resolve(method, 0, preset=preset)
+
+    def flatten(section: dict[str, Any], prefix: str = "") -> list[dict[str, Any]]:
+        rows = []
+        for key, value in section.items():
+            if not prefix and key in _RESERVED:
+                continue
+            if isinstance(value, dict) and value:
+                rows += flatten(value, f"{prefix}{key}.")
+            else:
+                rows.append({"name": prefix + key, "type": type(value).__name__,
+                             "default": value, "help": ""})
+        return rows
+
+    return flatten(config)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
-    from pdts.benchmarks.registry import available_benchmarks
+    from pdts.benchmarks.registry import available_benchmarks, get_benchmark
     from pdts.samplers import available_samplers
 
-    print("benchmarks:", " ".join(available_benchmarks()))
-    print("methods:   ", " ".join(available_samplers()))
+    if args.benchmark is None:
+        print("benchmarks:", " ".join(available_benchmarks()))
+        print("methods:   ", " ".join(available_samplers()))
+        print("settings:   pdts list BENCHMARK [--method M] [--preset P]")
+        return 0
+    bench = get_benchmark(args.benchmark)
+    rows = _settings(bench, args.method, args.preset)
+    print(f"{bench.name} settings for --method {args.method} --preset {args.preset} "
+          "(change with --set KEY=VALUE):")
+    cells = [(str(r["name"]), str(r.get("type", "")), json.dumps(r.get("default")),
+              str(r.get("help", "") or "")) for r in rows]
+    widths = [max([len(c[i]) for c in cells] + [len(h)])
+              for i, h in enumerate(("name", "type", "default"))]
+    for name, kind, default, text in [("name", "type", "default", "help")] + cells:
+        print(f"  {name:<{widths[0]}}  {kind:<{widths[1]}}  {default:<{widths[2]}}  {text}"
+              .rstrip())
     return 0
 
 
@@ -94,19 +170,34 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
 
 def _print_summaries(summaries: list[dict[str, Any]]) -> int:
+    """One line per run; user errors stay one line, bugs keep their traceback."""
     failed = [s for s in summaries if s["status"] == "failed"]
     for s in summaries:
         extra = f" in {s['seconds']:.0f} s" if s.get("seconds") else ""
         print(f"{s['status']:>20}{extra}: {s['run_dir']}")
     for s in failed:
-        print(f"\n--- {s['run_dir']} failed ---\n{s['error']}", file=sys.stderr)
-    return 1 if failed else 0
+        if s.get("user_error"):
+            where = "" if s["run_dir"] in s["error"] else f"{s['run_dir']}: "
+            print(f"pdts: error: {where}{s['error']}", file=sys.stderr)
+        else:
+            print(f"\n--- {s['run_dir']} failed ---\n{s['error']}", file=sys.stderr)
+    if not failed:
+        return 0
+    return 2 if all(s.get("user_error") for s in failed) else 1
+
+
+def _write_report():
+    try:
+        from pdts.reporting import write_report
+    except ImportError as exc:  # before the reporting package exists, the module it replaces
+        if exc.name != "pdts.reporting":
+            raise
+        from pdts.report import write_report
+    return write_report
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from pdts.report import write_report
-
-    paths = write_report(args.dir, out=args.out, plots=not args.no_plots)
+    paths = _write_report()(args.dir, out=args.out, plots=not args.no_plots)
     print(Path(paths["markdown"]).read_text())
     for name, path in paths.items():
         if name != "markdown":
@@ -116,46 +207,61 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pdts", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list benchmarks and methods").set_defaults(func=cmd_list)
+    parser = _Parser(prog="pdts", description=__doc__, formatter_class=_Formatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    lister = sub.add_parser("list", formatter_class=_Formatter,
+                            help="list benchmarks and methods, or one benchmark's settings")
+    lister.add_argument("benchmark", nargs="?", default=None,
+                        help="show this benchmark's --set keys with types, defaults and help")
+    lister.add_argument("--method", default="pdts", help="method whose settings to show")
+    lister.add_argument("--preset", default="default", help="default (ours) or paper")
+    lister.set_defaults(func=cmd_list)
 
     def common(p: argparse.ArgumentParser) -> None:
-        p.add_argument("benchmark", help="benchmark name, e.g. sinusoid")
+        p.add_argument("benchmark", help="benchmark name, e.g. sinusoid (see `pdts list`)")
         p.add_argument("--preset", default="default", help="default (ours) or paper")
-        p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a config key or sampler setting (repeatable)")
+        p.add_argument("--set", action="extend", nargs="+", metavar="KEY=VALUE",
+                       help="override a config key or sampler setting (repeatable; "
+                            "`pdts list BENCHMARK` shows the keys)")
         p.add_argument("--config", help="JSON or TOML file of overrides")
         p.add_argument("--out", default="runs", help="root directory of run directories")
         p.add_argument("--resume", action="store_true",
-                       help="continue interrupted runs and skip finished ones")
+                       help="continue interrupted runs (finished ones are always skipped)")
         p.add_argument("--tag", default="", help="suffix for the run label")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    run = sub.add_parser("run", help="run one (benchmark, method, seed)")
+    run = sub.add_parser("run", formatter_class=_Formatter,
+                         help="run one (benchmark, method, seed)")
     common(run)
-    run.add_argument("--method", required=True)
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--method", required=True,
+                     help="task sampler, one of `pdts list`'s methods (e.g. erm, pdts)")
+    run.add_argument("--seed", type=int, default=0, help="run seed (every random stream)")
     run.add_argument("--run-dir", help="exact run directory (default OUT/LABEL/seedSEED)")
     run.set_defaults(func=cmd_run)
 
-    grid = sub.add_parser("grid", help="run methods x seeds (x sweeps) in parallel")
+    grid = sub.add_parser("grid", formatter_class=_Formatter,
+                          help="run methods x seeds (x sweeps) in parallel")
     common(grid)
-    grid.add_argument("--methods", nargs="+", required=True)
-    grid.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
+    grid.add_argument("--methods", nargs="+", required=True, metavar="METHOD",
+                      help="task samplers to compare (see `pdts list`)")
+    grid.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], metavar="SEED",
+                      help="run seeds; each method runs once per seed")
     grid.add_argument("--sweep", action="append", metavar="KEY=V1,V2",
                       help="sweep a setting over values (repeatable; the product is run)")
-    grid.add_argument("--workers", type=int, default=None, help="worker processes (default: cores)")
-    grid.add_argument("--backend", choices=["local", "serial", "ray"], default="local")
+    grid.add_argument("--workers", type=_positive_int, default=None,
+                      help="worker processes (default: one per core)")
+    grid.add_argument("--backend", choices=["local", "serial", "ray"], default="local",
+                      help="where runs execute")
     grid.add_argument("--ray-address", default=None, help="Ray cluster address (ray backend)")
     grid.set_defaults(func=cmd_grid)
 
-    report = sub.add_parser("report", help="aggregate run directories into tables and plots")
+    report = sub.add_parser("report", formatter_class=_Formatter,
+                            help="aggregate run directories into tables and plots")
     report.add_argument("dir", help="directory containing run directories (searched recursively)")
     report.add_argument("--out", default=None,
                         help="where to write report.md and plots (default DIR)")
-    report.add_argument("--no-plots", action="store_true")
+    report.add_argument("--no-plots", action="store_true", help="tables only")
     report.set_defaults(func=cmd_report)
     return parser
 
@@ -166,6 +272,11 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except PDTSError as exc:
         print(f"pdts: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.filename is None:  # not about a file the user named: a bug, keep the traceback
+            raise
+        print(f"pdts: error: cannot use `{exc.filename}`: {exc.strerror or exc}", file=sys.stderr)
         return 2
 
 
