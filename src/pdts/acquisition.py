@@ -1,7 +1,7 @@
-"""Acquisition functions: score a candidate pool from the risk learner's posterior.
+"""Acquisition functions: score a candidate pool from the risk model's posterior.
 
 Each acquisition maps `n x d` candidates (in the model's input coordinates) to `n` scores, higher
-meaning "more worth training on". They differ only in how they use the posterior over `z`:
+meaning "more worth training on". They differ only in how they use the posterior (joint function draws):
 
 - `UpperConfidenceBound` (MPTS): `gamma0 * mean + gamma1 * std` over `num_samples` joint draws.
 - `PosteriorSampling` (PDTS): one joint draw, i.e. Thompson sampling of the whole risk function.
@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from pdts.errors import InputDataError, check_positive_int
-from pdts.risk_learner import RiskLearner
+from pdts.risk_models.base import RiskModel
 
 
 class Acquisition(ABC):
@@ -25,14 +25,14 @@ class Acquisition(ABC):
 
     @abstractmethod
     def __call__(
-        self, model: RiskLearner, candidates: np.ndarray, generator: torch.Generator
+        self, model: RiskModel, candidates: np.ndarray, generator: torch.Generator
     ) -> np.ndarray:
         """`n x d` candidates -> `n` float64 scores."""
 
 
 @dataclass(frozen=True)
 class UpperConfidenceBound(Acquisition):
-    """`gamma0 * mean + gamma1 * std` of the predicted risk over `num_samples` draws of `z`.
+    """`gamma0 * mean + gamma1 * std` of the predicted risk over `num_samples` joint draws.
 
     The std is the unbiased sample std across draws (as the authors compute it). Defaults are the
     sinusoid settings (notes Sec. 2.1); DR and Meta-RL use `num_samples=50, gamma1=5`.
@@ -46,7 +46,7 @@ class UpperConfidenceBound(Acquisition):
         check_positive_int(self.num_samples, "num_samples", minimum=2)
 
     def __call__(self, model, candidates, generator):
-        draws = model.sample_risks(candidates, self.num_samples, generator)  # m x n
+        draws = model.sample(candidates, self.num_samples, generator)  # m x n
         mean, std = draws.mean(dim=0), draws.std(dim=0, unbiased=True)
         return (self.gamma0 * mean + self.gamma1 * std).double().numpy()
 
@@ -56,12 +56,12 @@ class PosteriorSampling(Acquisition):
     """One joint posterior draw: a single `z ~ q(z | H)` shared by every candidate."""
 
     def __call__(self, model, candidates, generator):
-        return model.sample_risks(candidates, 1, generator)[0].double().numpy()
+        return model.sample(candidates, 1, generator)[0].double().numpy()
 
 
 @dataclass(frozen=True)
 class PosteriorMean(Acquisition):
-    """Mean predicted risk over `num_samples` draws of `z`."""
+    """Mean predicted risk over `num_samples` joint draws."""
 
     num_samples: int = 20
 
@@ -70,4 +70,4 @@ class PosteriorMean(Acquisition):
             raise InputDataError(f"`num_samples` must be >= 1; got {self.num_samples}")
 
     def __call__(self, model, candidates, generator):
-        return model.sample_risks(candidates, self.num_samples, generator).mean(0).double().numpy()
+        return model.sample(candidates, self.num_samples, generator).mean(0).double().numpy()

@@ -22,11 +22,12 @@ import math
 from typing import Any, Callable
 
 import numpy as np
+import torch
 
 from pdts.acquisition import Acquisition, PosteriorSampling, UpperConfidenceBound
 from pdts.errors import InputDataError, check_choice, check_positive_int
 from pdts.metrics import pearson
-from pdts.risk_learner import RiskLearner, RiskLearnerConfig
+from pdts.risk_models import RiskLearnerConfig, RiskModel, make_risk_model
 from pdts.samplers.base import TaskSampler
 from pdts.seeding import SeedLike, torch_generator
 from pdts.selection import Diverse, TopK
@@ -46,7 +47,11 @@ class ModelBasedSampler(TaskSampler):
         pool_ratio: candidate pool size as a multiple of `B` (ignored if `pool_size` is given).
         pool_size: candidate pool size `B_hat`; must be >= `batch_size`.
         model_inputs: feed the risk learner "unit"-cube coordinates or "raw" identifiers.
-        risk_learner: a `RiskLearnerConfig` or a dict of its fields.
+        risk_model: the risk model: a name from `pdts.available_risk_models()` or a
+            `RiskModel` instance built for this space's dimension. Default: DEFAULT_RISK_MODEL.
+        risk_model_settings: settings for a risk model given by name.
+        risk_learner: the authors' neural process with these settings (a `RiskLearnerConfig`
+            or a dict of its fields); shorthand for `risk_model="neural_process"`.
         warmup_updates: sample uniformly until `update` has been called this many times (the
             risk learner still trains during warm-up).
         random_fraction: replace this fraction of each batch by random pool members that the
@@ -69,6 +74,8 @@ class ModelBasedSampler(TaskSampler):
         pool_ratio: float = 64.0,
         pool_size: int | None = None,
         model_inputs: str = "unit",
+        risk_model: str | RiskModel | None = None,
+        risk_model_settings: dict[str, Any] | None = None,
         risk_learner: RiskLearnerConfig | dict[str, Any] | None = None,
         warmup_updates: int = 0,
         random_fraction: float = 0.0,
@@ -89,18 +96,10 @@ class ModelBasedSampler(TaskSampler):
         if not isinstance(random_fraction, (int, float)) or not 0 <= random_fraction <= 1:
             raise InputDataError(f"`random_fraction` must be in [0, 1]; got {random_fraction!r}")
         self.random_fraction = float(random_fraction)
-        if risk_learner is None:
-            risk_learner = RiskLearnerConfig()
-        elif isinstance(risk_learner, dict):
-            risk_learner = RiskLearnerConfig.from_settings(risk_learner)
-        elif not isinstance(risk_learner, RiskLearnerConfig):
-            raise InputDataError(
-                "`risk_learner` must be a RiskLearnerConfig or a dict of its fields; got "
-                f"{type(risk_learner).__name__}"
-            )
         self.acquisition, self.selector = acquisition, selector
         self.track_pearson = bool(track_pearson)
-        self.model = RiskLearner(space.dim, risk_learner, torch_generator(self._streams[1]))
+        self.model = _build_model(space.dim, risk_model, risk_model_settings, risk_learner,
+                                  self._streams[1])
         self._zgen = torch_generator(self._streams[2])
 
     def _model_x(self, tasks: np.ndarray) -> np.ndarray:
@@ -128,23 +127,22 @@ class ModelBasedSampler(TaskSampler):
         return pool[picked]
 
     def predict(self, tasks: Any, num_samples: int = 20) -> tuple[np.ndarray, np.ndarray]:
-        """Posterior mean and std of the predicted risk of `n x d` tasks (on the label scale the
-        learner is trained on, i.e. z-scored if `label_norm="zscore"`)."""
+        """Posterior mean and std of the predicted risk of `n x d` tasks, on the risk model's
+        own label scale (standardised for most models)."""
         tasks = self.space.check(tasks, "tasks")
-        draws = self.model.sample_risks(self._model_x(tasks), num_samples, self._zgen)
-        return draws.mean(0).double().numpy(), draws.std(0).double().numpy()
+        return self.model.predict(self._model_x(tasks), self._zgen, num_samples)
 
     def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
         model_x = self._model_x(tasks)
         if self.track_pearson and tasks.shape[0] >= 2 and self.num_updates > 0:
-            predicted = self.model.sample_risks(model_x, 20, self._zgen).mean(0).double().numpy()
+            predicted = self.model.predict(model_x, self._zgen)[0]
             self.stats["pearson"] = pearson(predicted, risks)
-        self.stats.update(self.model.fit(model_x, risks, self._zgen))
+        self.stats.update(self.model.update(model_x, risks, self._zgen))
         return np.ones(tasks.shape[0])
 
     def state_dict(self) -> dict[str, Any]:
         state = super().state_dict()
-        state["risk_learner"] = self.model.state_dict()
+        state["risk_model"] = self.model.state_dict()
         state["zgen"] = self._zgen.get_state()
         state["pool_size"] = self.pool_size
         return state
@@ -158,9 +156,17 @@ class ModelBasedSampler(TaskSampler):
             )
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        self._validate_state(state)
+        zgen = state.get("zgen")
+        if not isinstance(zgen, torch.Tensor) or zgen.dtype != torch.uint8 or (
+                zgen.shape != self._zgen.get_state().shape):
+            raise InputDataError("`state['zgen']` must be a torch generator state (uint8 "
+                                 f"tensor of shape {tuple(self._zgen.get_state().shape)})")
+        if "risk_model" not in state:
+            raise InputDataError("`state` of a model-based sampler must hold 'risk_model'")
+        self.model.load_state_dict(state["risk_model"])  # validates before it changes anything
         super().load_state_dict(state)
-        self.model.load_state_dict(state["risk_learner"])
-        self._zgen.set_state(state["zgen"])
+        self._zgen.set_state(zgen)
 
 
 class MPTS(ModelBasedSampler):
@@ -220,3 +226,41 @@ class MPTSPlusD(ModelBasedSampler):
                          acquisition=UpperConfidenceBound(gamma0, gamma1, num_samples),
                          selector=Diverse(gamma, objective=objective, coords=distance_coords),
                          **options)
+
+
+#: the risk model of samplers built without `risk_model=` or `risk_learner=`
+DEFAULT_RISK_MODEL = "random_features"
+
+
+def _build_model(dim: int, risk_model: Any, settings: dict[str, Any] | None,
+                 risk_learner: Any, seed: np.random.SeedSequence) -> RiskModel:
+    if risk_learner is not None:
+        if risk_model not in (None, "neural_process"):
+            raise InputDataError("`risk_learner` configures the neural process; got it together "
+                                 f"with risk_model={risk_model!r}")
+        if isinstance(risk_learner, RiskLearnerConfig):
+            risk_learner = risk_learner.to_dict()
+        elif not isinstance(risk_learner, dict):
+            raise InputDataError(
+                "`risk_learner` must be a RiskLearnerConfig or a dict of its fields; got "
+                f"{type(risk_learner).__name__}"
+            )
+        return make_risk_model("neural_process", dim, seed=seed,
+                               **{**risk_learner, **(settings or {})})
+    if isinstance(risk_model, RiskModel):
+        if settings:
+            raise InputDataError("`risk_model_settings` apply to a risk model given by name; "
+                                 f"got an instance of {type(risk_model).__name__}")
+        if risk_model.dim != dim:
+            raise InputDataError(f"`risk_model` must be built for this space's dimension {dim}; "
+                                 f"got a model of dimension {risk_model.dim}")
+        return risk_model
+    if risk_model is None:
+        risk_model = DEFAULT_RISK_MODEL
+    if not isinstance(risk_model, str):
+        raise InputDataError("`risk_model` must be a name from pdts.available_risk_models() or "
+                             f"a RiskModel instance; got {type(risk_model).__name__}")
+    if settings is not None and not isinstance(settings, dict):
+        raise InputDataError(f"`risk_model_settings` must be a dict; got "
+                             f"{type(settings).__name__}")
+    return make_risk_model(risk_model, dim, seed=seed, **(settings or {}))

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 import pdts
-from pdts.risk_learner import RiskLearner, RiskLearnerConfig, _gaussian_kl
+from pdts.risk_models.neural_process import RiskLearner, RiskLearnerConfig, _gaussian_kl
 
 
 def _surface(u):
