@@ -209,8 +209,13 @@ def _sweep(plt: Any, bench: str, by_label: dict[str, list[Run]], meta: Metadata,
                              layout="constrained")
     for ax, metric in zip(axes[0], metrics):
         for name, points in series.items():
-            stats = [mean_se([record(r.result, "final")[metric] for r in by_label[label]])
-                     for _, label in points]
+            finals = {label: [rec[metric] for rec in (record(r.result, "final")
+                                                       for r in by_label[label])
+                              if rec and metric in rec] for _, label in points}
+            points = [(v, label) for v, label in points if finals[label]]
+            if not points:
+                continue
+            stats = [mean_se(finals[label]) for _, label in points]
             xs = [v for v, _ in points]
             ax.errorbar(xs, [m for m, _ in stats],
                         yerr=[0.0 if math.isnan(e) else e for _, e in stats],
