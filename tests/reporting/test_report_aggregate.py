@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from pdts.reporting.aggregate import (
-    curve, group_runs, iqm, mean_se, metric_columns, stratified_bootstrap_ci, summarise, sweeps,
-    table,
+    curve, group_runs, headline, iqm, mean_se, metric_columns, stratified_bootstrap_ci,
+    summarise, sweeps, table,
 )
 from pdts.reporting.load import Run, load_runs
 from pdts.reporting.schema import Metadata
@@ -112,3 +112,9 @@ def test_a_run_without_records_does_not_empty_the_curve():
     empty = _run([])
     c = curve([full, empty], "test_mean")
     assert np.allclose(c.mean, [1.0, 2.0])
+
+
+def test_headline_columns_are_the_mean_and_the_worst_tail():
+    assert headline(["val_mean", "val_cvar0.5", "val_cvar0.95", "val_cvar0.9"]) == \
+        ["val_mean", "val_cvar0.95"]
+    assert headline(["test_cvar0.5"]) == ["test_cvar0.5"] and headline([]) == []

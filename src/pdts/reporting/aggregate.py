@@ -131,10 +131,11 @@ def metric_columns(runs: list[Run], source: str = "final") -> list[str]:
     return ([f"{split}_mean"] if f"{split}_mean" in shared else []) + cvars
 
 
-def worst_tail(columns: list[str]) -> str | None:
-    """The CVaR column of the largest alpha (the worst tail), if any."""
+def headline(columns: list[str]) -> list[str]:
+    """The columns worth a figure: the mean and the worst tail (the largest alpha's CVaR)."""
+    means = [c for c in columns if c.endswith("_mean")]
     cvars = [c for c in columns if "cvar" in c]
-    return max(cvars, key=_alpha) if cvars else None
+    return means[:1] + ([max(cvars, key=_alpha)] if cvars else [])
 
 
 def table(by_label: dict[str, list[Run]], source: str, columns: list[str],

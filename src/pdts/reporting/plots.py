@@ -17,7 +17,7 @@ import numpy as np
 from pdts.errors import MissingDependencyError
 from pdts.metrics import cvar
 from pdts.reporting.aggregate import (
-    Curve, curve, mean_se, metric_columns, sweeps, worst_tail,
+    Curve, curve, headline, mean_se, metric_columns, sweeps,
 )
 from pdts.reporting.load import Run, warn
 from pdts.reporting.schema import Metadata, final_per_task, record
@@ -66,7 +66,7 @@ def plot_benchmark(bench: str, by_label: dict[str, list[Run]], out: Path) -> dic
 
 def _curves(plt: Any, bench: str, by_label: dict[str, list[Run]], meta: Metadata,
             columns: list[str]) -> Any:
-    keys = [k for k in (columns[0] if columns else None, worst_tail(columns)) if k]
+    keys = headline(columns)
     curves = {(key, label): curve(rs, key) for key in keys for label, rs in by_label.items()}
     if not any(len(c) for c in curves.values()):
         return None
@@ -202,7 +202,7 @@ def _ood(plt: Any, bench: str, by_label: dict[str, list[Run]], meta: Metadata) -
 
 def _sweep(plt: Any, bench: str, by_label: dict[str, list[Run]], meta: Metadata,
            columns: list[str], key: str, series: dict[str, list[tuple[float, str]]]) -> Any:
-    metrics = [k for k in (columns[0] if columns else None, worst_tail(columns)) if k]
+    metrics = headline(columns)
     if not metrics:
         return None
     fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False,
