@@ -1,6 +1,6 @@
 """pdts: robust active task sampling (PDTS, MPTS and risk-averse baselines).
 
-Pipeline: task space -> risk learner -> posterior -> acquisition -> subset selection -> sampler.
+Pipeline: task space -> risk model -> posterior -> acquisition -> subset selection -> sampler.
 Integrations (MAML, Gymnasium, Stable-Baselines3), benchmarks and the CLI live in subpackages and
 are imported only when used.
 """
@@ -8,7 +8,9 @@ are imported only when used.
 from pdts.acquisition import PosteriorMean, PosteriorSampling, UpperConfidenceBound
 from pdts.errors import InputDataError, PDTSError, UnknownNameError
 from pdts.metrics import cvar, pearson
-from pdts.risk_learner import RiskLearner, RiskLearnerConfig
+from pdts.risk_models import (
+    RiskLearner, RiskLearnerConfig, RiskModel, available_risk_models, make_risk_model,
+)
 from pdts.samplers import (
     DRM, ERM, GDRM, MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP, TaskSampler,
     available_samplers, make_sampler, sampler_settings,
@@ -22,7 +24,8 @@ __all__ = [
     "Box", "DRM", "Diverse", "ERM", "FiniteSpace", "GDRM", "IndexedSpace", "InputDataError", "MPTS",
     "MPTSPlusD",
     "MPTSPlusP", "ModelBasedSampler", "PDTS", "PDTSError", "PosteriorMean", "PosteriorSampling",
-    "RiskLearner", "RiskLearnerConfig", "TaskSampler", "TaskSpace", "TopK", "UnknownNameError",
+    "RiskLearner", "RiskLearnerConfig", "RiskModel", "available_risk_models",
+    "make_risk_model", "TaskSampler", "TaskSpace", "TopK", "UnknownNameError",
     "UpperConfidenceBound", "available_samplers", "cvar", "make_sampler", "pearson",
     "sampler_settings", "select_diverse", "top_k",
 ]

@@ -12,13 +12,16 @@ from typing import Any
 
 from pdts.errors import UnknownNameError
 from pdts.risk_models.base import RiskModel
+from pdts.risk_models.ensemble import DeepEnsemble
 from pdts.risk_models.gp import GaussianProcess
 from pdts.risk_models.neural_process import RiskLearner, RiskLearnerConfig
+from pdts.risk_models.per_item import PerItemModel
 from pdts.risk_models.random_features import RandomFeatureModel
 from pdts.seeding import SeedLike, seed_sequence, torch_generator
 
 RISK_MODELS: dict[str, type[RiskModel]] = {
-    cls.name: cls for cls in (RiskLearner, GaussianProcess, RandomFeatureModel)
+    cls.name: cls for cls in (RiskLearner, GaussianProcess, RandomFeatureModel, DeepEnsemble,
+                              PerItemModel)
 }
 
 
@@ -61,6 +64,6 @@ def _lookup(name: str) -> type[RiskModel]:
     return RISK_MODELS[name]
 
 
-__all__ = ["GaussianProcess", "RISK_MODELS", "RandomFeatureModel", "RiskLearner",
+__all__ = ["DeepEnsemble", "GaussianProcess", "PerItemModel", "RISK_MODELS", "RandomFeatureModel", "RiskLearner",
            "RiskLearnerConfig", "RiskModel", "available_risk_models", "make_risk_model",
            "risk_model_settings"]
