@@ -27,8 +27,6 @@ from pdts.envs import (  # noqa: E402
 from pdts.errors import InputDataError  # noqa: E402
 from pdts.spaces import Box  # noqa: E402
 
-register_envs()
-
 # id -> (obs dim, action dim, horizon, default task, a second task inside the space)
 EXPECTED = {
     "pdts/LunarLanderDR-v0": (8, 2, 1000, [13.0], [5.0]),
@@ -69,20 +67,52 @@ def random_actions(env, n, seed=0):
 # registration and gymnasium conformance
 # ---------------------------------------------------------------------------------------------
 def test_register_envs_is_idempotent_and_registers_all_ids():
-    register_envs()
-    register_envs()
-    for env_id in ENV_IDS:
+    for env_id in ENV_IDS:  # importing pdts.envs registered them
         assert env_id in gym.registry
+    specs = {env_id: gym.registry[env_id] for env_id in ENV_IDS}
+    register_envs()
+    register_envs()
+    assert {env_id: gym.registry[env_id] for env_id in ENV_IDS} == specs
     assert gym.registry["pdts/LunarLanderDR-authors-v0"].kwargs == {"side_engine_power": 6.0}
 
 
-def test_importing_pdts_envs_registers_nothing_and_imports_no_simulator():
-    code = (
+def _python(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+
+
+def test_importing_pdts_envs_registers_the_ids_and_imports_no_simulator():
+    result = _python(
         "import sys, gymnasium, pdts.envs\n"
-        "assert not any(i.startswith('pdts/') for i in gymnasium.registry), 'registered'\n"
+        f"assert all(i in gymnasium.registry for i in {list(ENV_IDS)!r}), 'not registered'\n"
         "assert 'mujoco' not in sys.modules and 'Box2D' not in sys.modules, 'eager import'\n"
+        "assert 'pdts.envs.pusher' not in sys.modules, 'eager import'\n"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+
+
+def test_gymnasium_module_prefix_makes_an_env_without_any_import():
+    result = _python(
+        "import gymnasium as gym\n"
+        "env = gym.make('pdts.envs:pdts/PusherDR-v0')\n"
+        "obs, info = env.reset(seed=0)\n"
+        "assert obs.shape == (12,) and info['task'].tolist() == [0.01, 0.025]\n"
+    )
+    assert result.returncode == 0, result.stderr
+
+
+def test_without_gymnasium_the_package_imports_and_register_envs_says_what_to_install():
+    result = _python(
+        "import sys\n"
+        "sys.modules['gymnasium'] = None  # as if it were not installed\n"
+        "import pdts.envs\n"
+        "from pdts.errors import MissingDependencyError\n"
+        "try:\n"
+        "    pdts.envs.register_envs()\n"
+        "except MissingDependencyError as exc:\n"
+        "    assert 'pdts[gym]' in str(exc), exc\n"
+        "else:\n"
+        "    raise SystemExit('no error')\n"
+    )
     assert result.returncode == 0, result.stderr
 
 
@@ -93,6 +123,16 @@ def test_check_env_passes(env_id):
         warnings.simplefilter("ignore")  # the +-inf MuJoCo observation bounds warn
         # the render check would open a window ("human"); this machine has no display
         check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_check_env_passes(env_id):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # unbounded float64 observations are only advice
+        sb3_checker.check_env(env, warn=False, skip_render_check=True)
     env.close()
 
 
@@ -138,7 +178,6 @@ def test_render_mode_none_and_rgb_array_renders_or_fails_clearly():
     # in a subprocess: a broken OpenGL setup must not take the test session down
     code = (
         "import gymnasium, numpy, pdts.envs\n"
-        "pdts.envs.register_envs()\n"
         "env = gymnasium.make('pdts/ErgoReacherDR-v0', render_mode='rgb_array',\n"
         "                     width=64, height=64)\n"
         "env.reset(seed=0)\n"
@@ -364,6 +403,7 @@ def test_pusher_puck_starts_at_rest_and_in_range():
         assert np.all(puck >= [0.4, -1.0]) and np.all(puck <= [1.2, -0.5])
         assert np.all(goal >= [0.8, -1.2]) and np.all(goal <= [1.2, -0.8])
         assert np.linalg.norm(puck - goal) > 0.45
+        np.testing.assert_array_equal(env.unwrapped.goal, goal)
         obs2, *_ = env.step(np.zeros(3, np.float32))
         np.testing.assert_allclose(obs2[8:10], puck, atol=1e-12)  # not in contact at reset
 
