@@ -83,12 +83,17 @@ class TaskSpace(ABC):
     @property
     def fingerprint(self) -> str:
         """`"sha256:<hex>"` identifying this space; equal fingerprints mean the same tasks."""
-        canonical = json.dumps(self.to_config(), sort_keys=True, separators=(",", ":"))
+        canonical = _canonical_json(self.to_config())
         return "sha256:" + hashlib.sha256(canonical.encode()).hexdigest()
 
     def matches_config(self, config: Any) -> bool:
         """Whether `config` (e.g. `state_dict()["space"]`) describes exactly this space."""
-        return isinstance(config, Mapping) and dict(config) == self.to_config()
+        if not isinstance(config, Mapping):
+            return False
+        try:
+            return _canonical_json(config) == _canonical_json(self.to_config())
+        except (TypeError, ValueError):  # arrays, objects: not a config this code wrote
+            return False
 
     def check(self, tasks: Any, name: str = "tasks") -> np.ndarray:
         """Validate user-supplied tasks and return them as an `n x d` float64 array.
@@ -119,6 +124,11 @@ class TaskSpace(ABC):
                 f"{array[first].tolist()} ({int((~inside).sum())} row(s) outside)"
             )
         return array
+
+
+def _canonical_json(config: Mapping[str, Any]) -> str:
+    # JSON writes floats with repr, so equal canonical strings mean bit-equal bounds
+    return json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
 def _check_names(names: Any, count: int, default_prefix: str = "tau",

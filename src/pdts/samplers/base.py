@@ -184,7 +184,7 @@ class TaskSampler(ABC):
                 f"`state` must have the keys of `state_dict()`; got no {missing} (keys present: "
                 f"{sorted(map(str, state))})"
             )
-        if state["sampler"] != self.name:
+        if not isinstance(state["sampler"], str) or state["sampler"] != self.name:
             raise InputDataError(
                 f"`state['sampler']` must be {self.name!r} for this sampler; got "
                 f"{state['sampler']!r}"
@@ -194,7 +194,9 @@ class TaskSampler(ABC):
                 f"`state['space']` must describe this sampler's space {self.space!r}; got "
                 f"{_short(state['space'])}"
             )
-        if isinstance(state["batch_size"], bool) or state["batch_size"] != self.batch_size:
+        batch_size = state["batch_size"]
+        if not isinstance(batch_size, (int, np.integer)) or isinstance(batch_size, bool) or (
+                batch_size != self.batch_size):
             raise InputDataError(
                 f"`state['batch_size']` must equal this sampler's batch_size {self.batch_size}; "
                 f"got {state['batch_size']!r}"
