@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -66,3 +68,35 @@ def test_a_verdict_before_the_last_row_applies_to_it_and_discard_drops_held_rows
     with pytest.raises(InputDataError, match="optimize_memory_usage"):
         TaskReplayBuffer(10, spaces.Box(-1, 1, (1,)), spaces.Box(-1, 1, (1,)), "cpu",
                          optimize_memory_usage=True)
+
+
+def test_sampling_uses_the_buffers_own_seeded_generator():
+    state = np.random.get_state()[1].copy()
+    a, b = held_buffer(seed=3), held_buffer(seed=3)
+    for buffer in (a, b):
+        buffer.judge([0, 1, 2], [0.5, 3.0, 0.0])
+    first = a.sample_indices(64)
+    np.testing.assert_array_equal(first, b.sample_indices(64))
+    assert (np.random.get_state()[1] == state).all(), "global NumPy RNG touched"
+    assert a.seeded and not held_buffer().seeded
+    clone = pickle.loads(pickle.dumps(a))  # save/load_replay_buffer pickle the buffer
+    np.testing.assert_array_equal(clone.sample_indices(64), a.sample_indices(64))
+    a.seed(3)
+    np.testing.assert_array_equal(a.sample_indices(64), first)
+
+
+def test_the_callback_seeds_an_unseeded_buffer_from_the_model_seed(make_toy, toy_space):
+    from stable_baselines3 import TD3
+
+    from pdts import ERM
+    from pdts.integrations.sb3 import TaskSamplingCallback, make_task_vec_env
+
+    draws = []
+    for _ in range(2):
+        model = TD3("MlpPolicy", make_task_vec_env(lambda: make_toy(truncate=True), 2),
+                    learning_starts=0, buffer_size=200, batch_size=8, device="cpu", seed=11,
+                    policy_kwargs={"net_arch": [8]}, replay_buffer_class=TaskReplayBuffer)
+        model.learn(10, callback=TaskSamplingCallback(ERM(toy_space, 4, seed=0)))
+        assert model.replay_buffer.seeded
+        draws.append(model.replay_buffer.sample_indices(32))
+    np.testing.assert_array_equal(draws[0], draws[1])

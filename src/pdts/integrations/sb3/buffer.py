@@ -11,6 +11,11 @@ Weighted transitions are sampled with probability proportional to their weight (
 sampling), which in expectation equals a weight-scaled loss, for the critic *and* the actor. (The
 authors' GDRM scaled only the actor loss, per minibatch, with softmax(+eta*return) over the
 minibatch; ours is the per-task softmax(eta * risk) of the paper, risk = -return.)
+
+Minibatch indices come from the buffer's own generator (`seed=`, or seeded by
+`TaskSamplingCallback` from the model's seed), never from NumPy's global RNG as in SB3's own
+buffers; it is pickled with the buffer, so `save_replay_buffer`/`load_replay_buffer` continue the
+same stream.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 
 from pdts.errors import InputDataError
 from pdts.feeding import TICKET_KEY, UNTRACKED
+from pdts.seeding import SeedLike, numpy_rng, seed_sequence
 
 __all__ = ["TaskReplayBuffer"]
 
@@ -38,6 +44,8 @@ class TaskReplayBuffer(ReplayBuffer):
 
     Attributes:
         hold: hold tracked episodes until `judge` (set by the callback).
+        seeded: whether the sampling generator was seeded (`seed=` or `seed()`); otherwise it
+            draws from fresh OS entropy until the callback seeds it.
         num_seen / num_committed / num_dropped: transitions given to `add` / that entered the
             buffer / that were dropped (weight 0 or discarded).
     """
@@ -45,7 +53,8 @@ class TaskReplayBuffer(ReplayBuffer):
     def __init__(self, buffer_size: int, observation_space: spaces.Space,
                  action_space: spaces.Space, device: torch.device | str = "auto",
                  n_envs: int = 1, optimize_memory_usage: bool = False,
-                 handle_timeout_termination: bool = True, hold: bool = False) -> None:
+                 handle_timeout_termination: bool = True, hold: bool = False,
+                 seed: SeedLike = None) -> None:
         if optimize_memory_usage:
             raise InputDataError("TaskReplayBuffer does not support optimize_memory_usage=True")
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=1,
@@ -53,6 +62,7 @@ class TaskReplayBuffer(ReplayBuffer):
                          handle_timeout_termination=handle_timeout_termination)
         self.source_envs = int(n_envs)
         self.hold = bool(hold)
+        self.seed(seed)
         self.weights = np.zeros(self.buffer_size, dtype=np.float64)
         self._held: dict[int, list[tuple[Any, ...]]] = {}
         self._verdicts: dict[int, float] = {}  # judged tickets whose last row is still to come
@@ -61,6 +71,17 @@ class TaskReplayBuffer(ReplayBuffer):
         self.num_seen = 0
         self.num_committed = 0
         self.num_dropped = 0
+
+    def seed(self, seed: SeedLike) -> None:
+        """Restart the minibatch sampling stream from `seed` (None: fresh OS entropy)."""
+        self._rng = numpy_rng(seed_sequence(seed))
+        self.seeded = seed is not None
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if "_rng" not in state:  # pickled before the buffer had its own generator
+            self.seed(None)
+            self.seeded = False
 
     @property
     def num_held(self) -> int:
@@ -144,8 +165,8 @@ class TaskReplayBuffer(ReplayBuffer):
             self._wmax = float(self.weights.max())  # tighten the rejection bound once per lap
 
     def sample_indices(self, batch_size: int) -> np.ndarray:
-        """Indices drawn with probability proportional to their weight (uniform if all are 1);
-        uses NumPy's global RNG, like SB3's own buffers."""
+        """Indices drawn with probability proportional to their weight (uniform if all are 1),
+        from the buffer's own generator."""
         upper = self.buffer_size if self.full else self.pos
         if upper == 0:
             raise InputDataError(
@@ -153,7 +174,7 @@ class TaskReplayBuffer(ReplayBuffer):
                 "is judged); gate training with TaskSamplingCallback(learning_starts=...)"
             )
         if not self._weighted:
-            return np.random.randint(0, upper, size=batch_size)
+            return self._rng.integers(0, upper, size=batch_size)
         valid = self.weights[:upper]
         if not (valid > 0).any():
             raise InputDataError("every stored transition has weight 0")
@@ -161,8 +182,8 @@ class TaskReplayBuffer(ReplayBuffer):
         out: list[np.ndarray] = []
         need = batch_size
         while need > 0:
-            cand = np.random.randint(0, upper, size=max(2 * need, 16))
-            accepted = cand[np.random.random(cand.shape[0]) * wmax < valid[cand]]
+            cand = self._rng.integers(0, upper, size=max(2 * need, 16))
+            accepted = cand[self._rng.random(cand.shape[0]) * wmax < valid[cand]]
             out.append(accepted[:need])
             need -= out[-1].shape[0]
         return np.concatenate(out)

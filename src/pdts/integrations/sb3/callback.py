@@ -31,6 +31,9 @@ batch_size)`, so they follow the transitions that entered the replay buffer; the
 `learning_starts` still gates training and decides SB3's uniform-random warm-up actions (set it to
 0 for TD3 to explore with policy + noise from the start, like the authors).
 
+Minibatches: a `TaskReplayBuffer` not seeded by the user is seeded at training start from the
+model's `seed` (its own stream, not NumPy's global RNG).
+
 Step accounting: `env_steps_total` counts every environment transition; `env_steps_trained` counts
 transitions that entered the replay buffer (DRM: about half of the total); `gradient_updates`
 counts the gradient steps the callback ran. On-policy algorithms (PPO) get tasks and feed the
@@ -61,7 +64,7 @@ from pdts.integrations.gymnasium.wrappers import check_task_slots, task_env_fns
 from pdts.integrations.sb3.buffer import TaskReplayBuffer
 from pdts.integrations.sb3.schedule import UpdateSchedule
 from pdts.samplers.base import TaskSampler
-from pdts.seeding import SeedLike
+from pdts.seeding import SeedLike, spawn
 
 __all__ = ["TaskSamplingCallback", "make_task_vec_env", "sampler_weights_act"]
 
@@ -157,6 +160,8 @@ class TaskSamplingCallback(BaseCallback):
         if buffer is not None:
             if isinstance(buffer, TaskReplayBuffer):
                 buffer.hold = self.hold
+                if not buffer.seeded and model.seed is not None:
+                    buffer.seed(spawn(int(model.seed), 1)[0])  # a stream of the run's seed
                 if self._discard_on_start:
                     buffer.discard(self._discard_on_start)
             elif self.hold:
