@@ -12,7 +12,8 @@ import torch
 
 import pdts
 from pdts.runs import (
-    FILE_MODE, RunDir, RunLockedError, RunStoreError, atomic_write_json, config_diff, config_hash,
+    FILE_MODE, UNSET, RunDir, RunLockedError, RunStoreError, atomic_write_json, config_diff,
+    config_hash, describe_diff,
 )
 
 
@@ -37,7 +38,8 @@ def test_start_refuses_silent_overwrite_and_names_the_nested_key_that_differs(tm
                        match=r"differs in sampler\.gamma \(stored 1\.0, given 2\.0\)"):
         RunDir(run.path).start(changed, resume=True)
     assert config_diff(config, {"a": 1, "sampler": {"gamma": 1.0}}) == [
-        ("sampler.pool_size", 512, "<absent>")]
+        ("sampler.pool_size", 512, UNSET)]
+    assert describe_diff(config_diff({"a": 1}, {})) == "a (stored 1, given not set)"
 
 
 def test_resume_keeps_exactly_what_was_logged_before_the_checkpoint(tmp_path):

@@ -100,6 +100,14 @@ def config_hash(config: dict[str, Any]) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
+class _Unset:
+    def __repr__(self) -> str:
+        return "not set"
+
+
+UNSET = _Unset()  # the side of a config diff where a key is missing
+
+
 def config_diff(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
     """(dotted key, old value, new value) for every leaf where two configs differ."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -107,7 +115,7 @@ def config_diff(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, An
         for key in sorted(set(old) | set(new), key=str):
             name = f"{prefix}.{key}" if prefix else str(key)
             if key not in old or key not in new:
-                out.append((name, old.get(key, "<absent>"), new.get(key, "<absent>")))
+                out.append((name, old.get(key, UNSET), new.get(key, UNSET)))
             else:
                 out.extend(config_diff(old[key], new[key], name))
         return out
@@ -115,6 +123,7 @@ def config_diff(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, An
 
 
 def describe_diff(diff: list[tuple[str, Any, Any]], limit: int = 5) -> str:
+    """`a.b (stored 1, given 2), ...` for an error message."""
     parts = [f"{key} (stored {old!r}, given {new!r})" for key, old, new in diff[:limit]]
     more = f" and {len(diff) - limit} more" if len(diff) > limit else ""
     return ", ".join(parts) + more
@@ -338,10 +347,11 @@ class RunDir:
             with _os_errors(self.checkpoint_path, "read"):
                 stored = torch.load(self.checkpoint_path, weights_only=False)
         except (RuntimeError, EOFError, pickle.UnpicklingError, ValueError) as exc:
+            detail = (str(exc).strip().splitlines() or ["no detail"])[0].split(". ")[0]
             raise InputDataError(
                 f"`{self.checkpoint_path}` must be a readable checkpoint; it is damaged "
-                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no detail'})"
-                ": delete it to restart the run from the beginning"
+                f"({type(exc).__name__}: {detail}): delete it to restart the run from the "
+                "beginning"
             ) from exc
         if not isinstance(stored, dict):
             raise InputDataError(
@@ -383,5 +393,5 @@ class RunDir:
         return records
 
 
-__all__ = ["FILE_MODE", "RunDir", "RunLockedError", "RunStoreError", "atomic_write_bytes",
-           "atomic_write_json", "config_diff", "config_hash", "read_json"]
+__all__ = ["FILE_MODE", "UNSET", "RunDir", "RunLockedError", "RunStoreError", "atomic_write_bytes",
+           "atomic_write_json", "config_diff", "config_hash", "describe_diff", "read_json"]
