@@ -164,7 +164,7 @@ class TaskSampler(ABC):
         self._rng.bit_generator.state = state["rng"]
         self._num_evaluations = int(state["num_evaluations"])
         self._num_updates = int(state["num_updates"])
-        self.stats = {str(k): float(v) for k, v in state["stats"].items()}
+        self.stats = dict(state["stats"])
 
     def _validate_state(self, state: Any) -> None:
         """Raise `InputDataError` unless `state` can be restored in full; changes nothing.
