@@ -53,3 +53,13 @@ def test_method_settings_label_and_bad_json(script, tmp_path, capsys):
         script.main(["--method", "pdts", "--settings", "{gamma: 2}", "--out", str(out)])
     with pytest.raises(SystemExit, match="need --method"):
         script.main(["--settings", "{}", "--out", str(out)])
+
+
+def test_plots_flag_draws_one_png_per_family(script, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    assert script.main(["--families", "ridge", "pool", "--methods", "erm", "drm", "--budgets",
+                        "2", "--seeds", "0", "--workers", "1", "--out",
+                        str(tmp_path / "r.jsonl"), "--plots", str(tmp_path / "plots"),
+                        "--plot-budget", "3"]) == 0
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == ["pool.png", "ridge.png"]
+    assert "plot: " in capsys.readouterr().out

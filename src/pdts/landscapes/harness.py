@@ -45,18 +45,112 @@ MODES = ("learning", "stationary")
 SamplerFactory = Callable[[TaskSpace, int, int], TaskSampler]
 
 
-def _risk_summary(risk: np.ndarray) -> dict[str, float]:
+def risk_summary(risk: np.ndarray) -> dict[str, float]:
+    """CVaR_0.9, CVaR_0.5 and mean of per-task true risks."""
     return {"cvar0.9": cvar(risk, 0.9), "cvar0.5": cvar(risk, 0.5), "mean": float(risk.mean())}
 
 
-def _predict_pcc(sampler: TaskSampler, heldout: np.ndarray, true_risk: np.ndarray) -> float | None:
-    state = sampler.state_dict()
-    try:
-        mean, _ = sampler.predict(heldout)  # type: ignore[attr-defined]
-    finally:
-        sampler.load_state_dict(state)
-    value = pearson(np.asarray(mean, dtype=np.float64).ravel(), true_risk)
-    return None if math.isnan(value) else value
+class LandscapeRun:
+    """One sampler on one family: the iteration of the module docstring and its running sums.
+
+    `run_landscape` drives it to a budget; the `landscapes-v0` benchmark drives it through the
+    shared experiment runner (hence `state_dict`).
+    """
+
+    def __init__(self, family: Family, sampler: TaskSampler, *, seed: int,
+                 mode: str = "learning", eta: float | None = None) -> None:
+        if mode not in MODES:
+            raise InputDataError(f"`mode` must be one of {list(MODES)}; got {mode!r}")
+        self.family, self.sampler = family, sampler
+        self.learner = SimulatedLearner(family, eta=eta, stationary=(mode == "stationary"))
+        self.noise_rng = np.random.default_rng([seed, NOISE_STREAM])
+        self.can_predict = callable(getattr(sampler, "predict", None))
+        self.initial = risk_summary(self.learner.heldout_risk())
+        self.updates = 0
+        self.sums = {"picked": 0.0, "trained": 0.0, "top10": 0.0}
+        self.pccs: list[float] = []
+        self.pcc_at = -1
+        self.seconds = {"sampler": 0.0, "learner": 0.0}
+
+    def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One iteration; returns the evaluated tasks, their true risks and their weights."""
+        t0 = time.perf_counter()
+        heldout_risk = self.learner.heldout_risk()
+        t1 = time.perf_counter()
+        tasks = self.sampler.sample()
+        t2 = time.perf_counter()
+        true = self.learner.risk(tasks)
+        observed = self.family.noise(true, self.noise_rng)
+        t3 = time.perf_counter()
+        weights = np.asarray(self.sampler.update(tasks, observed), dtype=np.float64)
+        t4 = time.perf_counter()
+        reference = float(heldout_risk.mean())
+        self.sums["picked"] += float(true.mean()) / reference
+        total_weight = float(weights.sum())
+        trained = float(weights @ true) / total_weight if total_weight > 0 else float(true.mean())
+        self.sums["trained"] += trained / reference
+        self.sums["top10"] += float(np.mean(true >= np.quantile(heldout_risk, 0.9)))
+        self.learner.train(tasks, weights)
+        self.updates += 1
+        self.seconds["sampler"] += (t2 - t1) + (t4 - t3)
+        self.seconds["learner"] += (t1 - t0) + (t3 - t2) + (time.perf_counter() - t4)
+        return tasks, true, weights
+
+    def measure_pcc(self) -> float | None:
+        """Pearson correlation of the risk model's posterior mean with the current true risk on
+        the held-out tasks (None without `predict` or if either side is constant)."""
+        if not self.can_predict:
+            return None
+        state = self.sampler.state_dict()
+        try:
+            mean, _ = self.sampler.predict(self.family.heldout)  # type: ignore[attr-defined]
+        finally:
+            self.sampler.load_state_dict(state)
+        value = pearson(np.asarray(mean, dtype=np.float64).ravel(), self.learner.heldout_risk())
+        if math.isnan(value):
+            return None
+        self.pccs.append(value)
+        self.pcc_at = self.updates
+        return value
+
+    def metrics(self) -> dict[str, Any]:
+        """The metrics of the module docstring at the current update count."""
+        n = max(self.updates, 1)
+        record: dict[str, Any] = dict(risk_summary(self.learner.heldout_risk()))
+        record.update(
+            updates=self.updates,
+            evaluations=int(self.sampler.num_evaluations),
+            picked_ratio=self.sums["picked"] / n,
+            trained_ratio=self.sums["trained"] / n,
+            top10_hit=self.sums["top10"] / n,
+            pcc=self.pccs[-1] if self.pccs and self.pcc_at == self.updates else None,
+            pcc_mean=float(np.mean(self.pccs)) if self.pccs else None,
+            ms_per_iteration=1000.0 * self.seconds["sampler"] / n,
+        )
+        return record
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"sampler": self.sampler.state_dict(), "learner": self.learner.state_dict(),
+                "noise_rng": self.noise_rng.bit_generator.state, "updates": self.updates,
+                "sums": dict(self.sums), "pccs": list(self.pccs), "pcc_at": self.pcc_at,
+                "seconds": dict(self.seconds)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.sampler.load_state_dict(state["sampler"])
+        self.learner.load_state_dict(state["learner"])
+        self.noise_rng.bit_generator.state = state["noise_rng"]
+        self.updates = int(state["updates"])
+        self.sums, self.pccs = dict(state["sums"]), list(state["pccs"])
+        self.pcc_at, self.seconds = int(state["pcc_at"]), dict(state["seconds"])
+
+
+def build_sampler(family: Family, method: str | SamplerFactory, batch_size: int, seed: int,
+                  settings: dict[str, Any] | None = None) -> TaskSampler:
+    """`pdts.make_sampler(method, family.space, ...)`, or `method(space, batch_size, seed)`."""
+    if isinstance(method, str):
+        return make_sampler(method, family.space, batch_size=batch_size, seed=seed,
+                            **(settings or {}))
+    return method(family.space, batch_size, seed)
 
 
 def run_landscape(
@@ -105,84 +199,33 @@ def run_landscape(
     marks = sorted({check_positive_int(c, "checkpoints") for c in checkpoints})
     if marks and marks[-1] >= budget:
         raise InputDataError(f"`checkpoints` must all be < budget ({budget}); got {marks[-1]}")
-    if isinstance(method, str):
-        sampler = make_sampler(method, fam.space, batch_size=batch_size, seed=seed,
-                               **(settings or {}))
-        method_name = method
-    else:
-        sampler = method(fam.space, batch_size, seed)
-        method_name = getattr(sampler, "name", type(sampler).__name__)
-    learner = SimulatedLearner(fam, eta=eta, stationary=(mode == "stationary"))
-    noise_rng = np.random.default_rng([seed, NOISE_STREAM])
-    can_predict = callable(getattr(sampler, "predict", None))
-
-    sums = {"picked": 0.0, "trained": 0.0, "top10": 0.0}
-    pccs: list[float] = []
-    sampler_seconds = 0.0
+    sampler = build_sampler(fam, method, batch_size, seed, settings)
+    run = LandscapeRun(fam, sampler, seed=seed, mode=mode, eta=eta)
     picks: list[np.ndarray] = []
     pick_weights: list[np.ndarray] = []
     snapshots: dict[str, dict[str, Any]] = {}
-    initial = _risk_summary(learner.heldout_risk())
-
-    def snapshot(updates: int, heldout_risk: np.ndarray) -> dict[str, Any]:
-        record: dict[str, Any] = dict(_risk_summary(heldout_risk))
-        record.update(
-            updates=updates,
-            evaluations=int(sampler.num_evaluations),
-            picked_ratio=sums["picked"] / updates,
-            trained_ratio=sums["trained"] / updates,
-            top10_hit=sums["top10"] / updates,
-            pcc=pccs[-1] if can_predict and pccs and pcc_at == updates else None,
-            pcc_mean=float(np.mean(pccs)) if pccs else None,
-            ms_per_iteration=1000.0 * sampler_seconds / updates,
-        )
-        return record
-
-    pcc_at = -1
     for step in range(1, budget + 1):
-        heldout_risk = learner.heldout_risk()
-        start = time.perf_counter()
-        tasks = sampler.sample()
-        sampler_seconds += time.perf_counter() - start
-        true = learner.risk(tasks)
-        observed = fam.noise(true, noise_rng)
-        start = time.perf_counter()
-        weights = np.asarray(sampler.update(tasks, observed), dtype=np.float64)
-        sampler_seconds += time.perf_counter() - start
-
-        reference = float(heldout_risk.mean())
-        sums["picked"] += float(true.mean()) / reference
-        total_weight = float(weights.sum())
-        trained = float(weights @ true) / total_weight if total_weight > 0 else float(true.mean())
-        sums["trained"] += trained / reference
-        threshold = float(np.quantile(heldout_risk, 0.9))
-        sums["top10"] += float(np.mean(true >= threshold))
+        tasks, _, weights = run.step()
         if record_picks:
             picks.append(tasks)
             pick_weights.append(weights)
-
-        learner.train(tasks, weights)
         is_mark = step in marks or step == budget
-        if can_predict and (step % pcc_every == 0 or is_mark):
-            value = _predict_pcc(sampler, fam.heldout, learner.heldout_risk())
-            if value is not None:
-                pccs.append(value)
-                pcc_at = step
+        if step % pcc_every == 0 or is_mark:
+            run.measure_pcc()
         if is_mark:
-            snapshots[str(step)] = snapshot(step, learner.heldout_risk())
+            snapshots[str(step)] = run.metrics()
 
-    final = snapshots.pop(str(budget))
     result: dict[str, Any] = {
         "family": fam.name,
-        "method": method_name,
+        "method": method if isinstance(method, str) else getattr(sampler, "name", "custom"),
         "settings": settings or {},
         "mode": mode,
         "budget": budget,
         "batch_size": batch_size,
         "seed": seed,
-        "eta": learner.eta,
-        "initial": initial,
-        "final": final,
+        "eta": run.learner.eta,
+        "initial": run.initial,
+        "final": snapshots.pop(str(budget)),
         "checkpoints": snapshots,
     }
     if record_picks:

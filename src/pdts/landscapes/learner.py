@@ -23,6 +23,7 @@ beats ERM only by moving training mass toward the tasks that are still hard.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -143,3 +144,19 @@ class SimulatedLearner:
         self._trained_sq[self._count:needed] = (units * units).sum(axis=1)
         self._weights[self._count:needed] = w
         self._count = needed
+
+    def state_dict(self) -> dict[str, Any]:
+        """What was trained so far (the family and settings are rebuilt by the caller)."""
+        n = self._count
+        return {"eta": self.eta, "trained": self._trained[:n].copy(),
+                "weights": self._weights[:n].copy(), "heldout_s": self._heldout_s.copy()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if float(state["eta"]) != self.eta:
+            raise InputDataError(f"`state['eta']` must equal this learner's eta {self.eta}; got "
+                                 f"{state['eta']!r}")
+        self._trained = np.array(state["trained"], dtype=np.float32)
+        self._weights = np.array(state["weights"], dtype=np.float32)
+        self._trained_sq = (self._trained * self._trained).sum(axis=1)
+        self._count = self._trained.shape[0]
+        self._heldout_s = np.array(state["heldout_s"], dtype=np.float64)
