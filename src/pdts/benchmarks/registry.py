@@ -12,12 +12,14 @@ _BENCHMARKS: dict[str, str | type[Benchmark]] = {
     "lunarlander-dr-v0": "pdts.benchmarks.dr:LunarLanderDRBenchmark",
     "pusher-dr-v0": "pdts.benchmarks.dr:PusherDRBenchmark",
     "ergoreacher-dr-v0": "pdts.benchmarks.dr:ErgoReacherDRBenchmark",
+    "landscapes-v0": "pdts.landscapes.benchmark:LandscapesBenchmark",
 }
 _ALIASES = {
     "sinusoid": "sinusoid-v0",
     "lunarlander": "lunarlander-dr-v0",
     "pusher": "pusher-dr-v0",
     "ergoreacher": "ergoreacher-dr-v0",
+    "landscapes": "landscapes-v0",
 }
 
 
