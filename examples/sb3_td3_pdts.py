@@ -78,6 +78,7 @@ def main() -> None:
                 action_noise=NormalActionNoise(np.zeros(1), 0.1 * np.ones(1)),
                 seed=args.seed, device="cpu")
     callback = TaskSamplingCallback(sampler, learning_starts=min(500, args.steps // 2))
+    callback.init_callback(model)  # deal the first tasks now: SB3's own first reset starts them
     model.learn(args.steps, callback=callback)
 
     held_out = space.sample(30, np.random.default_rng(12345))
