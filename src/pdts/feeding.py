@@ -1,8 +1,8 @@
 """Which sampled task goes to which episode: the env-free bookkeeping of task feeding.
 
-An RL learner evaluates a task by running one episode with it; the sampler of the paper (Sec. 3,
-Alg. 1) proposes a batch of tasks, and is updated with their risks (here -return) once the batch
-has been evaluated. This module keeps that ledger without importing any RL library, so the
+An RL learner evaluates a task by running one episode with it; in the paper's algorithm "PDTS for
+Domain Randomization" (appendix, pseudo algorithms) the sampler proposes a batch of tasks and is
+given their risks (-return) once every task of the batch has been evaluated. This module keeps that ledger without importing any RL library, so the
 Gymnasium vector env (`pdts.integrations.gymnasium`) and the SB3 callback (`pdts.integrations.sb3`)
 share it.
 
