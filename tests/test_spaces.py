@@ -138,3 +138,10 @@ def test_indexed_space_scales_to_a_million_ids():
     assert pool.shape == (4096, 1) and len(np.unique(pool)) == 4096
     assert space.check(pool).shape == (4096, 1)
     assert np.allclose(space.to_unit(pool), pool / 999_999)
+
+
+@pytest.mark.parametrize("space", [pdts.IndexedSpace(10), pdts.IndexedSpace(10, np.eye(10))])
+def test_indexed_space_lookups_reject_unknown_ids(space):
+    for lookup in (space.features, space.to_unit):
+        with pytest.raises(pdts.InputDataError, match="`tasks` must lie in the task space"):
+            lookup([[3.0], [10.0]])

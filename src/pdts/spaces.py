@@ -402,8 +402,8 @@ class IndexedSpace(TaskSpace):
         return self._fingerprint
 
     def _rows(self, tasks: np.ndarray) -> np.ndarray:
-        """Positions in `ids` of tasks known to be in the space."""
-        values = np.asarray(tasks, dtype=np.float64).reshape(-1).astype(np.int64)
+        """Positions in `ids` of the given ids (validated: a stray id would index garbage)."""
+        values = self.check(tasks, "tasks")[:, 0].astype(np.int64)
         if self._contiguous:  # the sorted ids are 0 .. m-1, so id v sits at sorted position v
             return self._order[values]
         return self._order[np.searchsorted(self._sorted, values)]
@@ -435,13 +435,12 @@ class IndexedSpace(TaskSpace):
     def features(self, tasks: np.ndarray) -> np.ndarray:
         """The feature rows of `n x 1` ids (`n x f`), or the ids as floats without features."""
         if self._features is None:
-            return np.array(tasks, dtype=np.float64).reshape(-1, 1)
+            return self.check(tasks, "tasks").copy()
         return self._features[self._rows(tasks)]
 
     def to_unit(self, tasks: np.ndarray) -> np.ndarray:
         if self._features is None:
-            ids = np.asarray(tasks, dtype=np.float64).reshape(-1, 1)
-            return (ids - self._id_low) / self._id_span
+            return (self.check(tasks, "tasks") - self._id_low) / self._id_span
         return (self._features[self._rows(tasks)] - self._low) / self._span
 
     def from_unit(self, unit: np.ndarray) -> np.ndarray:
