@@ -236,6 +236,15 @@ def _worker(spec: RunSpec, resume: bool) -> dict[str, Any]:
     return _guarded(spec, resume, progress)
 
 
+def _summary(future, spec: RunSpec) -> dict[str, Any]:
+    try:
+        return future.result()
+    except Exception as exc:  # a worker died (killed, out of memory): the pool takes all down
+        return {"run_dir": spec.run_dir, "status": "failed", "user_error": False,
+                "error": f"worker process lost ({type(exc).__name__}: {exc}); --resume "
+                         "continues the run from its last checkpoint"}
+
+
 class LocalBackend:
     """Worker processes on this machine (default: one per core), spawned, not forked.
 
@@ -262,12 +271,13 @@ class LocalBackend:
         summaries = []
         with ProcessPoolExecutor(max(1, min(self.workers, len(specs))), mp_context=ctx,
                                  initializer=_init_worker, initargs=(queue, os.getpid())) as pool:
-            pending = {pool.submit(_worker, s, resume) for s in specs}
+            futures = {pool.submit(_worker, s, resume): s for s in specs}
+            pending = set(futures)
             while pending:
                 drain()
                 done = {f for f in pending if f.done()}
                 for f in done:
-                    summaries.append(f.result())
+                    summaries.append(_summary(f, futures[f]))
                     pending.discard(f)
                 if pending:
                     time.sleep(0.2)

@@ -17,6 +17,7 @@ import pytest
 SMALL = ["--set", "iterations=300", "eval_every=50", "log_every=25", "test_tasks=50",
          "validation_tasks=50", "eval_points=50"]
 RECORDS = 19
+OVERRIDES = {item.split("=")[0]: int(item.split("=")[1]) for item in SMALL[1:]}
 
 # kill points are drawn at random; PDTS_FAULT_SEED=<n> replays a failing draw
 SEED = int(os.environ.get("PDTS_FAULT_SEED", random.SystemRandom().randrange(10**6)))

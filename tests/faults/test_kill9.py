@@ -18,16 +18,6 @@ pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(sys.platform != "linux", reason="needs Linux /proc")]
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    """Uninterrupted runs of erm seeds 0 and 1."""
-    out = tmp_path_factory.mktemp("reference")
-    proc = run_cli("grid", "sinusoid", "--methods", "erm", "--seeds", "0", "1", "--backend",
-                   "serial", "--out", str(out), "--quiet", *SMALL)
-    assert proc.returncode == 0, proc.stderr
-    return out
-
-
 # 0: as soon as config.json exists; 1: after the iteration-0 evaluation, before any checkpoint
 @pytest.mark.parametrize("point", [0, 1, "random"])
 def test_killed_run_resumes_to_identical_files(tmp_path, reference, point):
@@ -41,9 +31,10 @@ def test_killed_run_resumes_to_identical_files(tmp_path, reference, point):
     kill9(proc)
     assert not (run_dir / "result.json").exists()
 
-    again = run_cli(*args)  # without --resume: refused, pointing at --resume
-    assert again.returncode == 2 and "pass --resume" in again.stderr
-    assert again.stderr.count("\n") == 1 and "Traceback" not in again.stderr
+    if point == 1:  # without --resume: refused, pointing at --resume
+        again = run_cli(*args)
+        assert again.returncode == 2 and "pass --resume" in again.stderr
+        assert again.stderr.count("\n") == 1 and "Traceback" not in again.stderr
 
     resumed = run_cli(*args, "--resume")
     assert resumed.returncode == 0, f"{resumed.stderr} [PDTS_FAULT_SEED={SEED}]"

@@ -20,10 +20,12 @@ time.sleep(120)
 """
 CHILD = """
 import os, sys, time
+from pdts.grid import die_with_parent
+platform = sys.platform
 if {watch_only}:
     sys.platform = "other"  # no prctl: only the parent-watch thread can end us
-from pdts.grid import die_with_parent
 die_with_parent(os.getppid(), poll_s=0.05)
+sys.platform = platform
 print("ready", flush=True)
 time.sleep(120)
 """

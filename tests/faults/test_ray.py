@@ -12,15 +12,12 @@ import threading
 import time
 
 import pytest
-from faultkit import RECORDS, RNG, SEED, SMALL, assert_same_run, records
+from faultkit import OVERRIDES, RECORDS, RNG, SEED, assert_same_run, records
 
-from pdts.grid import RayBackend, SerialBackend, build_grid, run_grid
+from pdts.grid import RayBackend, build_grid, run_grid
 
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.slow
-
-OVERRIDES = dict(item.split("=") for item in SMALL[1:])
-OVERRIDES = {k: int(v) for k, v in OVERRIDES.items()}
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +29,6 @@ def local_ray():
 
 def _grid(out, seeds=(0, 1)):
     return build_grid("sinusoid", ["erm"], list(seeds), out, overrides=OVERRIDES)
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reference")
-    assert all(s["status"] == "finished"
-               for s in run_grid(_grid(out), SerialBackend(), show_progress=False))
-    return out
 
 
 def _kill_writer_of(run_dir, after: int, killed: list) -> threading.Thread:
