@@ -4,8 +4,8 @@ Hyperparameters (lengthscales per input, output scale, noise) are the MAP of the
 likelihood on standardised labels under weak log-normal priors (inputs live in the unit cube, so
 one set of priors suits every task space). A hand-written fit rather than gpytorch/botorch:
 those refit through LBFGS with heavy per-call overhead (tens of ms), and these models refit
-inside the user's training loop on a few hundred points; warm-started Adam on a
-64-parameter-at-most problem is all that needs.
+inside the user's training loop on a few hundred points; warm-started Adam on a handful of
+log-parameters with the closed-form gradient is all that needs.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from scipy.linalg import cho_factor, cho_solve
 
 # priors (log scale): lengthscale ~ LN(log 0.3, 1); noise var ~ LN(log 0.05, 2);
 # output scale ~ LN(0, 1). Wide enough that the data decide, firm enough for 10 points.
@@ -56,44 +57,62 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
     """MAP hyperparameters for standardised `y` at `x`, warm-started from `start`.
 
     `noise_scale` (per point, >= 1) inflates the noise of older points (recency weighting).
+    Adam on log-parameters with the closed-form gradient
+    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2` (NumPy/SciPy: torch's CPU
+    Cholesky and its backward are ~30x slower at this size).
     """
-    xt = torch.as_tensor(x, dtype=torch.float64)
-    yt = torch.as_tensor(y, dtype=torch.float64)
-    scale = torch.ones(len(y), dtype=torch.float64) if noise_scale is None else (
-        torch.as_tensor(noise_scale, dtype=torch.float64))
-    params = torch.tensor([*np.log(start.lengthscale), math.log(start.outputscale),
-                           math.log(max(start.noise, MIN_NOISE))], dtype=torch.float64,
-                          requires_grad=True)
-    # Adam by hand: torch.optim's first use imports torch._dynamo (seconds per process)
-    moment1, moment2 = torch.zeros_like(params), torch.zeros_like(params)
-    n, d = xt.shape
-    eye = torch.eye(n, dtype=torch.float64)
+    n, d = x.shape
+    scale = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=np.float64)
+    theta = np.array([*np.log(start.lengthscale), math.log(start.outputscale),
+                      math.log(max(start.noise, MIN_NOISE))])
+    centre = np.array([_PRIOR["lengthscale"][0]] * d + [_PRIOR["outputscale"][0],
+                                                        _PRIOR["noise"][0]])
+    spread = np.array([_PRIOR["lengthscale"][1]] * d + [_PRIOR["outputscale"][1],
+                                                        _PRIOR["noise"][1]])
+    diff2 = (x[:, None, :] - x[None, :, :]) ** 2  # n x n x d
+    low = np.array([math.log(0.01)] * d + [math.log(1e-3)] * 2)
+    high = np.array([math.log(10.0)] * d + [math.log(1e2)] * 2)
+    m1, m2 = np.zeros_like(theta), np.zeros_like(theta)
     for step in range(1, steps + 1):
-        log_ls, log_os, log_noise = params[:d], params[d], params[d + 1]
-        z = xt / log_ls.exp()
-        sq = torch.cdist(z, z).pow(2)
-        noise = log_noise.exp() + MIN_NOISE
-        k = log_os.exp() * torch.exp(-0.5 * sq) + torch.diag(noise * scale) + 1e-8 * eye
-        chol, info = torch.linalg.cholesky_ex(k)
-        if int(info) != 0:
+        ls, outputscale, noise = np.exp(theta[:d]), math.exp(theta[d]), math.exp(theta[d + 1])
+        scaled = diff2 / ls**2  # n x n x d
+        base = outputscale * np.exp(-0.5 * scaled.sum(-1))
+        k = base.copy()
+        k[np.diag_indices(n)] += noise * scale + MIN_NOISE
+        try:
+            factor = cho_factor(k, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
             break
-        alpha = torch.cholesky_solve(yt[:, None], chol)[:, 0]
-        nll = 0.5 * yt @ alpha + chol.diagonal().log().sum()
-        prior = sum(((p - mu) / sd) ** 2 for p, (mu, sd) in [
-            *((v, _PRIOR["lengthscale"]) for v in log_ls),
-            (log_os, _PRIOR["outputscale"]), (log_noise, _PRIOR["noise"])])
-        loss = (nll + 0.5 * prior) / n
-        (grad,) = torch.autograd.grad(loss, params)
-        with torch.no_grad():
-            moment1.mul_(0.9).add_(grad, alpha=0.1)
-            moment2.mul_(0.999).addcmul_(grad, grad, value=0.001)
-            denom = (moment2 / (1 - 0.999**step)).sqrt_().add_(1e-8)
-            params.sub_(lr * moment1 / (1 - 0.9**step) / denom)
-            # keep lengthscales in a range the unit cube can resolve
-            params[:d].clamp_(math.log(0.01), math.log(10.0))
-            params[d:].clamp_(math.log(1e-3), math.log(1e2))
-    values = params.detach().exp().numpy()
+        alpha = cho_solve(factor, y, check_finite=False)
+        w = cho_solve(factor, np.eye(n), check_finite=False) - np.outer(alpha, alpha)
+        grad = np.empty_like(theta)
+        wb = w * base
+        grad[:d] = 0.5 * np.einsum("ij,ijk->k", wb, scaled)  # dK/dlog ls_k = base * scaled_k
+        grad[d] = 0.5 * wb.sum()
+        grad[d + 1] = 0.5 * float(np.diag(w) @ (noise * scale))
+        grad = grad / n + (theta - centre) / spread**2 / n
+        m1 = 0.9 * m1 + 0.1 * grad
+        m2 = 0.999 * m2 + 0.001 * grad * grad
+        theta = theta - lr * (m1 / (1 - 0.9**step)) / (np.sqrt(m2 / (1 - 0.999**step)) + 1e-8)
+        theta = np.clip(theta, low, high)
+    values = np.exp(theta)
     return Hyper(values[:d].copy(), float(values[d]), float(values[d + 1]) + MIN_NOISE)
+
+
+def neg_log_posterior(x: np.ndarray, y: np.ndarray, hyper: Hyper) -> float:
+    """The objective `fit_hyper` minimises (per point), for tests and diagnostics."""
+    n, d = x.shape
+    k = rbf(x, x, hyper)
+    k[np.diag_indices(n)] += (hyper.noise - MIN_NOISE) + MIN_NOISE
+    factor = cho_factor(k, lower=True, check_finite=False)
+    nll = 0.5 * y @ cho_solve(factor, y) + np.log(np.diag(factor[0])).sum()
+    theta = np.array([*np.log(hyper.lengthscale), math.log(hyper.outputscale),
+                      math.log(hyper.noise - MIN_NOISE)])
+    centre = np.array([_PRIOR["lengthscale"][0]] * d + [_PRIOR["outputscale"][0],
+                                                        _PRIOR["noise"][0]])
+    spread = np.array([_PRIOR["lengthscale"][1]] * d + [_PRIOR["outputscale"][1],
+                                                        _PRIOR["noise"][1]])
+    return float((nll + 0.5 * (((theta - centre) / spread) ** 2).sum()) / n)
 
 
 class FourierFeatures:

@@ -10,7 +10,8 @@ draws, and the spread is only as honest as the members' diversity.
 Members train on a replay window of the latest evaluations, weighted by recency (a half-life in
 evaluations), because the risks drift as the learner improves on the tasks it trains on. Labels
 are standardised on the window (weighted mean and std, winsorised at `clip` stds) and every
-prediction is on that standardised scale.
+prediction is on that standardised scale. After the risks change, the mean follows them within
+about three half-lives (the members lag the weights by their finite Adam steps).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from torch import Tensor
 
 from pdts.errors import InputDataError, check_positive_int, check_real
 from pdts.risk_models.base import RiskModel
-from pdts.risk_models.per_item import check_batch, check_rows
+from pdts.risk_models.per_item import check_batch, check_rows, winsorise
 from pdts.seeding import SeedLike, seed_sequence, torch_generator
 
 _CHUNK = 1 << 16  # candidate rows per forward pass: K x chunk x hidden activations stay ~40 MB
@@ -204,12 +205,8 @@ class DeepEnsemble(RiskModel):
 
 
 def standardised_labels(risks: Tensor, weights: Tensor, clip: float) -> Tensor:
-    """Weighted z-scores clipped to `[-clip, clip]`, with moments taken after one winsorising
-    pass so that one absurd risk neither dominates the labels nor squashes all the others."""
-    weights = weights / weights.sum()
-    mean = (weights * risks).sum()
-    std = ((weights * (risks - mean) ** 2).sum()).sqrt()
-    bounded = risks.clamp(mean - clip * std, mean + clip * std)
-    mean = (weights * bounded).sum()
-    std = ((weights * (bounded - mean) ** 2).sum()).sqrt().clamp_min(_MIN_STD * (1 + mean.abs()))
+    """Weighted z-scores clipped to `[-clip, clip]`, with the moments of the winsorised risks,
+    so that one absurd risk neither dominates the labels nor squashes all the others."""
+    _, mean, std = winsorise(risks.numpy(), weights.numpy(), clip)
+    std = max(std, _MIN_STD * (1 + abs(mean)))
     return ((risks - mean) / std).clamp(-clip, clip)

@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
@@ -35,7 +36,7 @@ def cholesky(matrix: np.ndarray) -> np.ndarray:
     jitter = 1e-8 * float(np.mean(np.diag(matrix)))
     for _ in range(8):
         try:
-            return np.linalg.cholesky(matrix)
+            return scipy.linalg.cholesky(matrix, lower=True, check_finite=False)
         except np.linalg.LinAlgError:
             matrix = matrix + jitter * np.eye(len(matrix))
             jitter *= 10
@@ -164,14 +165,10 @@ class GaussianProcess(RiskModel):
 
 
 def _solve(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """`(L L^T)^-1 rhs` for lower-triangular `L` (torch: NumPy has no triangular solver)."""
-    rhs_t = torch.from_numpy(np.ascontiguousarray(rhs))
-    out = torch.cholesky_solve(rhs_t.reshape(len(rhs), -1), torch.from_numpy(chol))
-    return out.reshape(rhs.shape).numpy()
+    """`(L L^T)^-1 rhs` for lower-triangular `L`."""
+    return scipy.linalg.cho_solve((chol, True), rhs, check_finite=False)
 
 
-def solve_lower(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """`L^-1 rhs` for lower-triangular `L`."""
-    return torch.linalg.solve_triangular(torch.from_numpy(chol),
-                                         torch.from_numpy(np.ascontiguousarray(rhs)),
-                                         upper=False).numpy()
+def solve_lower(chol: np.ndarray, rhs: np.ndarray, trans: int = 0) -> np.ndarray:
+    """`L^-1 rhs` (or `L^-T rhs` with `trans=1`) for lower-triangular `L`."""
+    return scipy.linalg.solve_triangular(chol, rhs, lower=True, trans=trans, check_finite=False)

@@ -12,6 +12,7 @@ re-encoded with the current weights, as in the authors' code.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -284,8 +285,10 @@ class RiskLearner(RiskModel):
     def state_dict(self) -> dict[str, Any]:
         return {
             "model": self.name, "settings": self.settings(), "num_updates": self.num_updates,
-            "net": self.net.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
+            "net": {k: v.clone() for k, v in self.net.state_dict().items()},
+            # torch returns live references to Adam's moment tensors: copy, or a state taken
+            # now would change with the next update
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
             "prior_mu": self.prior_mu.clone(),
             "prior_sigma": self.prior_sigma.clone(),
             "last_x": None if self.last_x is None else self.last_x.clone(),
@@ -309,7 +312,7 @@ class RiskLearner(RiskModel):
                                      f"({self.config.z_dim},)")
         self.num_updates = int(state.get("num_updates", 0))
         self.net.load_state_dict(state["net"])
-        self.optimizer.load_state_dict(state["optimizer"])
+        self.optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
         self.prior_mu, self.prior_sigma = state["prior_mu"].clone(), state["prior_sigma"].clone()
         self.last_x = None if state["last_x"] is None else state["last_x"].clone()
         self.last_y = None if state["last_y"] is None else state["last_y"].clone()

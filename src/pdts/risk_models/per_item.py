@@ -264,11 +264,7 @@ class PerItemModel(RiskModel):
         return np.clip((scaled - mean) / std, -self.clip, self.clip)
 
     def _winsorise(self, scaled: np.ndarray) -> np.ndarray:
-        """Clip a batch to `clip` stds of the label moments it would give, so one absurd risk
-        can neither dominate the labels nor inflate the scale of all the others for long."""
-        weight, mean, m2 = _merge(self._label, scaled)
-        std = math.sqrt(m2 / weight) if weight > 0 else 0.0
-        return np.clip(scaled, mean - self.clip * std, mean + self.clip * std)
+        return winsorise(scaled, np.ones_like(scaled), self.clip, prior=self._label)[0]
 
     def _variances(self) -> tuple[float, float]:
         """Evaluation-noise variance `sigma^2` and item variance `tau^2`, standardised."""
@@ -387,12 +383,37 @@ def _reference(risks: np.ndarray) -> np.ndarray:
     return np.array([offset, scale])
 
 
-def _merge(moments: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Weighted (weight, mean, M2) after adding `values` with weight 1 each (Chan et al.)."""
+def winsorise(values: np.ndarray, weights: np.ndarray, clip: float,
+              prior: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
+    """Clip `values` to `clip` weighted stds around the weighted mean of the clipped values
+    (pooled with `prior` (weight, mean, M2) moments of earlier data), iterated to the fixed
+    point; returns the clipped values and their (pooled) weighted mean and std.
+
+    One pass is not enough: an absurd risk inflates the std it is clipped with, so among `W`
+    values it only shrinks by about `sqrt(W) / clip` per pass. With fewer than about `clip^2`
+    values nothing can lie `clip` stds out, and nothing is clipped.
+    """
+    prior = np.zeros(3) if prior is None else prior
+    clipped = values
+    for _ in range(100):
+        weight, mean, m2 = _merge(prior, clipped, weights)
+        std = math.sqrt(max(m2, 0.0) / weight)
+        low, high = mean - clip * std, mean + clip * std
+        if not np.any((clipped < low) | (clipped > high)):
+            break
+        clipped = np.clip(values, low, high)
+    return clipped, mean, std
+
+
+def _merge(moments: np.ndarray, values: np.ndarray, weights: np.ndarray | None = None
+           ) -> np.ndarray:
+    """Weighted (weight, mean, M2) after adding `values` (weight 1 each by default; Chan et
+    al.'s parallel update)."""
     weight, mean, m2 = moments
-    n = values.shape[0]
-    batch_mean = float(np.mean(values))
-    batch_m2 = float(np.sum((values - batch_mean) ** 2))
+    weights = np.ones_like(values) if weights is None else weights
+    n = float(np.sum(weights))
+    batch_mean = float(np.sum(weights * values) / n)
+    batch_m2 = float(np.sum(weights * (values - batch_mean) ** 2))
     total = weight + n
     delta = batch_mean - mean
     return np.array([total, mean + delta * n / total, m2 + batch_m2 + delta**2 * weight * n / total])

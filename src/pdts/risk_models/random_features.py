@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
@@ -130,8 +131,7 @@ class RandomFeatureModel(RiskModel):
             b = (self.s_py - mean * self.s_p) / std
             noise = self.hyper.noise
             chol = cholesky(np.eye(self.num_features) + self.s_pp / noise)
-            w_mean = torch.cholesky_solve(torch.from_numpy(b[:, None] / noise),
-                                          torch.from_numpy(chol))[:, 0].numpy()
+            w_mean = scipy.linalg.cho_solve((chol, True), b / noise, check_finite=False)
             self._posterior = (chol, w_mean)
         return self._posterior
 
@@ -142,8 +142,7 @@ class RandomFeatureModel(RiskModel):
             return eps
         chol, w_mean = self._factor()
         # w = mean + L^-T eps has covariance (L L^T)^-1
-        draw = torch.linalg.solve_triangular(torch.from_numpy(chol).T, torch.from_numpy(eps),
-                                             upper=True).numpy()
+        draw = solve_lower(chol, eps, trans=1)
         return w_mean[:, None] + draw
 
     def sample(self, x, num_samples, generator):
