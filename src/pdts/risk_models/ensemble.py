@@ -16,6 +16,7 @@ about three half-lives (the members lag the weights by their finite Adam steps).
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -137,7 +138,7 @@ class DeepEnsemble(RiskModel):
             "model": self.name, "settings": self.settings(), "num_updates": self.num_updates,
             "evaluations": self.evaluations,
             "params": [p.detach().clone() for p in self.params],
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),  # torch returns live tensors
             "replay": [self.replay_x.clone(), self.replay_y.clone(), self.replay_t.clone()],
         }
 
@@ -157,7 +158,7 @@ class DeepEnsemble(RiskModel):
         params = [p.detach().clone().requires_grad_() for p in params]
         optimizer = self._adam(params)
         try:  # torch checks the structure; a trial optimiser keeps ours intact if it fails
-            optimizer.load_state_dict(state["optimizer"])
+            optimizer.load_state_dict(copy.deepcopy(state["optimizer"]))
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
             raise InputDataError(f"`state['optimizer']` must be this ensemble's Adam state; "
                                  f"loading it failed: {exc}") from exc
