@@ -90,14 +90,19 @@ def read_records(path: Path) -> list[dict[str, Any]]:
     return records
 
 
-def run_job(job: dict[str, Any]) -> list[dict[str, Any]]:
-    """One trajectory to the largest missing budget; a record per requested budget."""
+def run_job(job: dict[str, Any]) -> list[dict[str, Any]] | str:
+    """One trajectory to the largest missing budget; a record per requested budget, or the
+    error message of a run that failed (not written, so the next invocation retries it)."""
     budgets = sorted(job["budgets"])
     start = time.perf_counter()
-    result = run_landscape(
-        job["family"], job["method"], budget=budgets[-1], batch_size=job["batch_size"],
-        seed=job["seed"], settings=job["settings"], mode=job["mode"], checkpoints=budgets[:-1],
-    )
+    try:
+        result = run_landscape(
+            job["family"], job["method"], budget=budgets[-1], batch_size=job["batch_size"],
+            seed=job["seed"], settings=job["settings"], mode=job["mode"],
+            checkpoints=budgets[:-1],
+        )
+    except Exception as exc:  # noqa: BLE001 - one broken sampler must not stop the grid
+        return f"{job['family']} / {job['label']} / seed {job['seed']}: {type(exc).__name__}: {exc}"
     wall = time.perf_counter() - start
     by_budget = {**result["checkpoints"], str(budgets[-1]): result["final"]}
     return [{
@@ -109,10 +114,13 @@ def run_job(job: dict[str, Any]) -> list[dict[str, Any]]:
     } for b in budgets]
 
 
-def plot_job(job: dict[str, Any]) -> tuple[str, str, Any, Any]:
-    result = run_landscape(job["family"], job["method"], budget=job["budget"],
-                           batch_size=job["batch_size"], seed=0, settings=job["settings"],
-                           mode=job["mode"], record_picks=True)
+def plot_job(job: dict[str, Any]) -> tuple[str, str, Any, Any] | None:
+    try:
+        result = run_landscape(job["family"], job["method"], budget=job["budget"],
+                               batch_size=job["batch_size"], seed=0, settings=job["settings"],
+                               mode=job["mode"], record_picks=True)
+    except Exception:  # noqa: BLE001 - the grid above already reported it
+        return None
     return job["family"], job["label"], result["picks"], result["pick_weights"]
 
 
@@ -179,8 +187,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"landscapes: {len(jobs)} runs to do ({len(existing)} records already in {args.out})",
           file=sys.stderr)
     start = time.perf_counter()
+    failures: list[str] = []
     with args.out.open("a") as handle:
         for i, records in enumerate(_map(run_job, jobs, args.workers), 1):
+            if isinstance(records, str):
+                failures.append(records)
+                print(f"landscapes: run failed: {records}", file=sys.stderr)
+                continue
             for record in records:
                 handle.write(json.dumps(record) + "\n")
             handle.flush()
@@ -215,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
                                   batch_size=args.batch_size, budgets=budgets)))
     print(f"\nwall time of this invocation's runs: {wall:.0f} s for {len(jobs)} runs on "
           f"{args.workers} worker(s)")
+    if failures:
+        print(f"\n{len(failures)} run(s) FAILED (not in the tables; rerun to retry):")
+        print("\n".join(f"- {message}" for message in failures))
 
     if args.plots:
         from pdts.landscapes.plots import plot_family
@@ -224,15 +240,17 @@ def main(argv: list[str] | None = None) -> int:
                       "budget": args.plot_budget}
                      for f in args.families for label, method, settings in variants]
         picks: dict[str, dict[str, Any]] = {f: {} for f in args.families}
-        for family, label, tasks, weights in _map(plot_job, plot_jobs, args.workers):
-            picks[family][label] = (tasks, weights)
+        for drawn in _map(plot_job, plot_jobs, args.workers):
+            if drawn is not None:
+                family, label, tasks, weights = drawn
+                picks[family][label] = (tasks, weights)
         args.plots.mkdir(parents=True, exist_ok=True)
         for family in args.families:
             ordered = {label: picks[family][label] for label in labels if label in picks[family]}
             path = plot_family(get_family(family), ordered, args.plots / f"{family}.png",
                                budget=args.plot_budget, batch_size=args.batch_size)
             print(f"plot: {path}")
-    return 0
+    return 1 if failures else 0
 
 
 if __name__ == "__main__":

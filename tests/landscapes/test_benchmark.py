@@ -52,3 +52,15 @@ def test_experiment_state_round_trip_continues_identically():
     np.testing.assert_array_equal(first.evaluate().per_task["test"],
                                   second.evaluate().per_task["test"])
     assert first.run.metrics()["picked_ratio"] == second.run.metrics()["picked_ratio"]
+
+
+@pytest.mark.parametrize("family", ["pool_ids", "items"])
+def test_indexed_families_run_on_the_runner(family, tmp_path):
+    bench = LandscapesBenchmark()
+    config = bench.resolve("erm", 0, overrides={"family": family, "iterations": 4,
+                                                "batch_size": 8})
+    result = bench.run(config, RunDir(tmp_path / "run"))
+    histogram = result["metadata"]["histogram"]
+    assert (histogram is None) == (family == "items")
+    assert result["final_per_task"] and len(result["final_per_task"]) == (
+        500 if family == "pool_ids" else 2000)

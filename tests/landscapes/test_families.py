@@ -151,10 +151,33 @@ def test_pool_is_a_finite_table_with_item_difficulty():
 
 def test_box_families_have_box_spaces():
     for name in FAMILIES:
-        if name != "pool":
-            assert isinstance(get_family(name).space, Box)
+        assert isinstance(get_family(name).space, Box) != get_family(name).is_finite
 
 
 def test_unknown_family_is_a_clear_error():
     with pytest.raises(UnknownNameError, match="`family` must be one of"):
         get_family("nope")
+
+
+def test_pool_ids_is_the_pool_as_an_indexed_space():
+    from pdts.spaces import IndexedSpace
+
+    pool, ids = get_family("pool"), get_family("pool_ids")
+    assert isinstance(ids.space, IndexedSpace) and ids.space.dim == 1 and ids.is_finite
+    np.testing.assert_array_equal(ids.heldout[:, 0], np.arange(500))
+    np.testing.assert_array_equal(ids.base_risk(ids.heldout), pool.base_risk(pool.heldout))
+    np.testing.assert_array_equal(ids.space.to_unit(ids.heldout), pool.space.to_unit(pool.heldout))
+    with pytest.raises(InputDataError):
+        ids.base_risk(np.array([[500.0]]))
+
+
+def test_items_have_their_own_risks_and_learning_is_per_item():
+    from pdts.landscapes import SimulatedLearner
+
+    family = get_family("items")
+    risk = family.base_risk(family.heldout)
+    assert family.heldout.shape == (2000, 1) and np.quantile(risk, 0.99) > 4 * np.median(risk)
+    learner = SimulatedLearner(family)
+    learner.train(np.array([[7.0]]), np.ones(1))
+    changed = np.flatnonzero(learner.heldout_risk() != learner.heldout_base)
+    np.testing.assert_array_equal(changed, [7])

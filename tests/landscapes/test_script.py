@@ -63,3 +63,13 @@ def test_plots_flag_draws_one_png_per_family(script, tmp_path, capsys):
                         "--plot-budget", "3"]) == 0
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == ["pool.png", "ridge.png"]
     assert "plot: " in capsys.readouterr().out
+
+
+def test_a_failing_sampler_is_reported_and_not_recorded(script, tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    code = script.main(["--families", "ridge", "--methods", "erm", "--method", "drm",
+                        "--settings", '{"alpha": 5}', "--budgets", "2", "--seeds", "0",
+                        "--workers", "1", "--out", str(out)])
+    assert code == 1
+    assert {r["label"] for r in _lines(out)} == {"erm"}
+    assert "1 run(s) FAILED" in capsys.readouterr().out

@@ -43,7 +43,7 @@ def relative_to_reference(stats: dict[tuple, dict[str, tuple[float, float, int]]
                           metric: str = "cvar0.9") -> tuple[float, float] | None:
     """(100 * (method / ERM - 1), its s.e. in %) for the same family, mode, B and budget."""
     reference = stats.get(key[:4] + (REFERENCE,))
-    if reference is None or key[4] == REFERENCE:
+    if reference is None or key not in stats or key[4] == REFERENCE:
         return None
     m, se_m, _ = stats[key][metric]
     r, se_r, _ = reference[metric]

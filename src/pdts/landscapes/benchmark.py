@@ -67,6 +67,8 @@ class LandscapesExperiment:
         sampler = build_sampler(self.family, cfg.method, cfg.batch_size, cfg.seed, cfg.sampler)
         self.run = LandscapeRun(self.family, sampler, seed=cfg.seed, mode=cfg.mode)
         bins = cfg.histogram_bins
+        unit_dim = self.family.space.to_unit(self.family.heldout[:1]).shape[1]
+        self._plot_dims_exist = max(self.family.plot_dims) < unit_dim and unit_dim > 1
         self.hist = np.zeros((2, bins, bins))  # trained tasks on the plot axes: 1st / 2nd half
         self.window: list[float] = []  # the sampler's own batch pearson since the last record
         self._last = (0, 0.0)  # (updates, picked-ratio sum) at the last train record
@@ -83,6 +85,8 @@ class LandscapesExperiment:
             self._histogram(tasks[weights > 0])
 
     def _histogram(self, trained: np.ndarray) -> None:
+        if not self._plot_dims_exist or trained.shape[0] == 0:
+            return
         bins = self.cfg.histogram_bins
         half = int(self.run.updates > self.cfg.iterations // 2)
         unit = self.family.space.to_unit(trained)[:, list(self.family.plot_dims)]
@@ -121,16 +125,18 @@ class LandscapesExperiment:
     def metadata(self) -> dict[str, Any]:
         space = self.family.space
         i, j = self.family.plot_dims
-        if isinstance(space, Box):
-            extent = [[float(space.low[d]), float(space.high[d])] for d in (i, j)]
-        else:  # the bins span the table's range, as `to_unit` does
-            lo, hi = self.family.heldout.min(axis=0), self.family.heldout.max(axis=0)
-            extent = [[float(lo[d]), float(hi[d])] for d in (i, j)]
+        histogram = None
+        if self._plot_dims_exist:
+            if isinstance(space, Box):
+                extent = [[float(space.low[d]), float(space.high[d])] for d in (i, j)]
+            else:  # pools: the bins span the unit coordinates of the features
+                extent = [[0.0, 1.0], [0.0, 1.0]]
+            histogram = {"axes": [i, j], "bins": self.cfg.histogram_bins, "extent": extent,
+                         "counts": self.hist.tolist()}
         return {
             "metric": dataclasses.asdict(self.metric), "budget_unit": "iteration",
-            "task_space": space.to_config(), "axis_names": list(space.names), "ood": None,
-            "histogram": {"axes": [i, j], "bins": self.cfg.histogram_bins, "extent": extent,
-                          "counts": self.hist.tolist()},
+            "task_space": space.to_config(), "axis_names": list(self.family.axis_names),
+            "ood": None, "histogram": histogram,
         }
 
     def timers(self) -> dict[str, float]:

@@ -3,7 +3,8 @@
 In the sinusoid benchmark the hard tasks sit near one face of the box (large amplitudes); only
 `boundary` copies that. The other families put hard tasks where nobody tuned a sampler for them:
 narrow and wide interior bumps, a curved ridge, several modes, a cliff, irrelevant identifiers, a
-finite pool whose items have their own difficulty, heavy-tailed and very noisy labels, and label
+finite pool whose items have their own difficulty (as feature rows, and as ids with features), a
+pool of bare ids whose risks only memory can learn, heavy-tailed and very noisy labels, and label
 scales of 1e-3 and 1e3. Every risk is defined on the unit cube of the space (`space.to_unit`), so
 the stated locations below are in unit coordinates.
 
@@ -22,7 +23,7 @@ import numpy as np
 
 from pdts.errors import InputDataError, UnknownNameError
 from pdts.landscapes.noise import Noise
-from pdts.spaces import Box, FiniteSpace, TaskSpace
+from pdts.spaces import Box, FiniteSpace, IndexedSpace, TaskSpace
 
 UnitRisk = Callable[[np.ndarray], np.ndarray]
 
@@ -61,14 +62,24 @@ class Family:
 
     @cached_property
     def heldout(self) -> np.ndarray:
-        """The fixed held-out tasks every method and seed of this family is scored on."""
+        """The fixed held-out tasks every method and seed of this family is scored on (every
+        task of a finite space)."""
         if isinstance(self.space, FiniteSpace):
             return self.space.table.copy()
+        if isinstance(self.space, IndexedSpace):
+            return self.space.ids.astype(np.float64)[:, None]
         return self.space.sample(self.heldout_size, np.random.default_rng(self.heldout_seed))
 
     @property
     def is_finite(self) -> bool:
-        return isinstance(self.space, FiniteSpace)
+        return isinstance(self.space, (FiniteSpace, IndexedSpace))
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """Names of the unit-cube coordinates (an IndexedSpace's are its features)."""
+        if isinstance(self.space, IndexedSpace) and self.space.feature_names:
+            return self.space.feature_names
+        return self.space.names
 
 
 # ---- shapes on the unit cube ------------------------------------------------------------------
@@ -170,6 +181,42 @@ def _pool_family() -> Family:
     )
 
 
+def _pool_ids_family() -> Family:
+    table, item_effect, hard = _pool_table()
+    pool = get_family("pool")
+    space = IndexedSpace(_POOL_SIZE, features=table, name="item",
+                         feature_names=["feature0", "feature1", "feature2"])
+
+    def base_risk(tasks: np.ndarray) -> np.ndarray:
+        return pool.base_risk(space.features(space.check(tasks)))
+
+    return Family(
+        "pool_ids", "the pool's 500 items as an IndexedSpace: tasks are ids, features describe "
+        "them", space, base_risk, kernel_width=pool.kernel_width,
+        structure={**pool.structure, "same_risks_as": "pool"},
+    )
+
+
+_ITEMS = 2000
+
+
+def _items_family() -> Family:
+    """Ids without features: each item's risk is its own and training on it helps only it."""
+    space = IndexedSpace(_ITEMS, name="item")
+    difficulty = 0.05 + 0.95 * np.random.default_rng(_POOL_SEED + 1).beta(0.4, 4.0, _ITEMS)
+
+    def base_risk(tasks: np.ndarray) -> np.ndarray:
+        return difficulty[space.check(tasks)[:, 0].astype(np.int64)]
+
+    # neighbouring ids are 1 / (m - 1) apart in unit coordinates: a width 20x smaller makes
+    # the kernel between different items exp(-200), i.e. learning is per item
+    return Family(
+        "items", f"{_ITEMS} ids, no features: per-item difficulty (Beta(0.4, 4)), per-item "
+        "learning", space, base_risk, noise=Noise("gaussian", 0.05),
+        kernel_width=0.05 / (_ITEMS - 1), structure={"difficulty": difficulty},
+    )
+
+
 # ---- the registry -------------------------------------------------------------------------------
 
 def on_unit(space: TaskSpace, unit_risk: UnitRisk) -> Callable[[np.ndarray], np.ndarray]:
@@ -232,6 +279,10 @@ def _build(name: str) -> Family:
                       structure={"relevant": dims, "argmax_relevant": (0.25, 0.7)})
     if name == "pool":
         return _pool_family()
+    if name == "pool_ids":
+        return _pool_ids_family()
+    if name == "items":
+        return _items_family()
     if name == "heavy_tailed":
         return _two_regions_family(name, Noise("student_t", 0.05, df=1.5),
                                    "two_regions with Student-t (df 1.5) label noise")
@@ -247,7 +298,7 @@ def _build(name: str) -> Family:
 
 FAMILY_NAMES = (
     "narrow_bump", "wide_bump", "ridge", "multimodal", "boundary", "cliff", "two_regions",
-    "sparse_8d", "pool", "heavy_tailed", "very_noisy", "scaled_1e-3", "scaled_1e3",
+    "sparse_8d", "pool", "pool_ids", "items", "heavy_tailed", "very_noisy", "scaled_1e-3", "scaled_1e3",
 )
 _CACHE: dict[str, Family] = {}
 

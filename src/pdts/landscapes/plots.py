@@ -5,8 +5,8 @@ method evaluated in one seed (black: trained on, grey: evaluated but weight 0, a
 half). Bottom row: the true risk after training on those picks, on the same colour scale, so a
 method that left a hard region untouched shows it still bright. Box families are drawn on the
 unit square of their `plot_dims` (other identifiers at 0.5: the risk and the learner ignore them
-in `sparse_8d`); the finite pool is a scatter of its items on two feature axes, the ring size
-counting how often each item was trained on. Needs matplotlib (the `bench` extra).
+in `sparse_8d`); a finite pool is a scatter of its items on two feature axes (bare ids: id
+against risk), the ring size counting how often each item was trained on. Needs matplotlib (the `bench` extra).
 """
 
 from __future__ import annotations
@@ -54,10 +54,14 @@ def plot_family(family: Family, runs: dict[str, tuple[np.ndarray, np.ndarray]], 
     fig, axes = plt.subplots(2, columns, figsize=(2.6 * columns + 0.8, 5.4), squeeze=False,
                              constrained_layout=True)
     i, j = family.plot_dims
-    names = family.space.names
+    names = family.axis_names
+    strip = False  # bare ids: one unit coordinate, so the risk itself is the vertical axis
     if family.is_finite:
         points = family.heldout
         unit_points = family.space.to_unit(points)
+        strip = unit_points.shape[1] == 1
+        if strip:
+            i, j, names = 0, 0, (names[0], "risk")
         base = family.base_risk(points)
     else:
         points, axis = _grid_tasks(family)
@@ -78,11 +82,13 @@ def plot_family(family: Family, runs: dict[str, tuple[np.ndarray, np.ndarray]], 
         for row, values in enumerate((base, final)):
             ax = axes[row][col]
             if family.is_finite:
-                image = ax.scatter(unit_points[:, i], unit_points[:, j], c=values, s=9,
-                                   cmap="magma", vmin=0.0, vmax=vmax)
+                xs = unit_points[:, i]
+                ys = values / (1.05 * vmax) if strip else unit_points[:, j]
+                image = ax.scatter(xs, ys, c=values, s=9 if not strip else 3, cmap="magma",
+                                   vmin=0.0, vmax=vmax)
                 if row == 0:
                     hit = counts > 0
-                    ax.scatter(unit_points[hit, i], unit_points[hit, j],
+                    ax.scatter(xs[hit], ys[hit],
                                s=4 + 60 * counts[hit] / counts.max(), facecolors="none",
                                edgecolors="tab:cyan", linewidths=0.6)
             else:
@@ -102,7 +108,8 @@ def plot_family(family: Family, runs: dict[str, tuple[np.ndarray, np.ndarray]], 
             if row == 0:
                 ax.set_title(label, fontsize=10)
             if col == 0:
-                ax.set_ylabel(("r0 + picks" if row == 0 else "final risk") + f"\n{names[j]}",
+                axis = "risk / max r0" if strip else names[j]
+                ax.set_ylabel(("r0 + picks" if row == 0 else "final risk") + f"\n{axis}",
                               fontsize=9)
             if row == 1:
                 ax.set_xlabel(names[i], fontsize=9)
