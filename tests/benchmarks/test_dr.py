@@ -103,7 +103,8 @@ def test_default_preset_builds_samplers_with_library_defaults():
         authors = _experiment(pusher, method, "paper-methods")
         own = make_sampler(method, default.space, batch_size=100, seed=0)
         assert default.callback.sampler.pool_size == own.pool_size
-        assert authors.callback.sampler.pool_size != own.pool_size  # per-benchmark pools
+        if method == "mpts":  # the authors' Pusher pool is 5 B, the library's 2 B
+            assert authors.callback.sampler.pool_size != own.pool_size
         default.close()
         authors.close()
 
