@@ -151,6 +151,11 @@ def test_callback_argument_errors(toy_space):
         TaskSamplingCallback(ERM(toy_space, 2, seed=0), learning_starts=-1)
     with pytest.raises(InputDataError, match="updates_per_transition"):
         TaskSamplingCallback(ERM(toy_space, 2, seed=0), updates_per_transition=-0.5)
+    cb = TaskSamplingCallback(ERM(toy_space, 2, seed=0), learning_starts=5)
+    cb.learning_starts, cb.updates_per_transition = 7, 0.5
+    assert (cb.schedule.learning_starts, cb.schedule.updates_per_transition) == (7, 0.5)
+    with pytest.raises(InputDataError, match="learning_starts"):
+        cb.learning_starts = -3
 
 
 def test_initialised_before_learn_sb3s_own_reset_starts_the_first_tasks(

@@ -81,6 +81,16 @@ def make_task_vec_env(make_env: Callable[[], Any], n_envs: int,
     return vec_env_cls(task_env_fns(make_env, n_envs), **vec_env_kwargs)
 
 
+def _with(schedule: UpdateSchedule, **settings: Any) -> UpdateSchedule:
+    """`schedule` with new constructor settings (validated) and the same progress."""
+    fresh = UpdateSchedule(**{"learning_starts": schedule.learning_starts,
+                              "updates_per_transition": schedule.updates_per_transition,
+                              **settings})
+    fresh.load_state_dict({**schedule.state_dict(), "learning_starts": fresh.learning_starts})
+    fresh.steps_per_rollout = schedule.steps_per_rollout
+    return fresh
+
+
 class TaskSamplingCallback(BaseCallback):
     """Drive an SB3 model's episodes with a pdts sampler (see the module docstring).
 
@@ -133,9 +143,17 @@ class TaskSamplingCallback(BaseCallback):
     def learning_starts(self) -> int | None:
         return self.schedule.learning_starts
 
+    @learning_starts.setter
+    def learning_starts(self, value: int | None) -> None:
+        self.schedule = _with(self.schedule, learning_starts=value)
+
     @property
     def updates_per_transition(self) -> float | None:
         return self.schedule.updates_per_transition
+
+    @updates_per_transition.setter
+    def updates_per_transition(self, value: float | None) -> None:
+        self.schedule = _with(self.schedule, updates_per_transition=value)
 
     @property
     def task_buffer(self) -> TaskReplayBuffer | None:
