@@ -4,20 +4,22 @@
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
 OUT=${OUT:-runs}
+# the numbers in docs/results were made with the authors' sampler settings on our protocol
+PRESET=(--preset paper-methods)
 steps=${*:-main gamma gamma-full pool report}
 for step in $steps; do
   case $step in
     main)   # full protocol: 7 methods x 5 seeds x 20000 iterations
-      pdts grid sinusoid --methods erm drm gdrm mpts pdts mpts+p mpts+d --seeds 0 1 2 3 4 \
+      pdts grid sinusoid "${PRESET[@]}" --methods erm drm gdrm mpts pdts mpts+p mpts+d --seeds 0 1 2 3 4 \
         --out "$OUT/sinusoid-main" --resume ;;
     gamma)  # App. D ablation: diversity weight (reduced budget: 5000 iterations, 3 seeds)
-      pdts grid sinusoid --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2,5,10 \
+      pdts grid sinusoid "${PRESET[@]}" --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2,5,10 \
         --set iterations=5000 --out "$OUT/sinusoid-gamma" --resume ;;
     gamma-full)  # the gamma ablation at the full protocol (20000 iterations, 3 seeds)
-      pdts grid sinusoid --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2,5,10 \
+      pdts grid sinusoid "${PRESET[@]}" --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2,5,10 \
         --out "$OUT/sinusoid-gamma-full" --resume ;;
     pool)   # App. D ablation: pool size B_hat = 2B..64B for MPTS and PDTS (same budget)
-      pdts grid sinusoid --methods mpts pdts --seeds 0 1 2 --sweep pool_size=32,64,128,256,512,1024 \
+      pdts grid sinusoid "${PRESET[@]}" --methods mpts pdts --seeds 0 1 2 --sweep pool_size=32,64,128,256,512,1024 \
         --set iterations=5000 --out "$OUT/sinusoid-pool" --resume ;;
     report)
       for d in main gamma gamma-full pool; do pdts report "$OUT/sinusoid-$d" > /dev/null; done ;;
