@@ -30,7 +30,7 @@ def setting(default: Any, help: str, *, minimum: float | None = None,
     """
     meta = {"help": help, "minimum": minimum, "maximum": maximum, "above": above,
             "below": below, "choices": choices}
-    if isinstance(default, (list, dict)):
+    if isinstance(default, (list, dict, Section)):
         return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
 
