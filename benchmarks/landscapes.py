@@ -17,6 +17,7 @@ family and a summary line per method against ERM. `ms/it` is the sampler's own t
 from __future__ import annotations
 
 import os
+import subprocess
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")  # one BLAS thread per worker, set before numpy loads
@@ -72,6 +73,20 @@ def _json_settings(raw: str, flag: str) -> dict[str, Any]:
     return settings
 
 
+def code_version() -> str:
+    """Short commit of the checkout, + "-dirty" if src/pdts has uncommitted changes ("unknown"
+    outside git). Stored with every record: resumed results may come from older code."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "src/pdts"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
 def _record_key(record: dict[str, Any]) -> tuple:
     return (record["family"], record["label"], _settings_key(record["settings"]), record["mode"],
             record["batch_size"], record["seed"], record["budget"])
@@ -110,7 +125,7 @@ def run_job(job: dict[str, Any]) -> list[dict[str, Any]] | str:
         "settings": job["settings"], "mode": job["mode"], "batch_size": job["batch_size"],
         "seed": job["seed"], "budget": b, "metrics": by_budget[str(b)],
         "initial": result["initial"], "eta": result["eta"],
-        "trajectory_budget": budgets[-1], "trajectory_wall_s": wall,
+        "trajectory_budget": budgets[-1], "trajectory_wall_s": wall, "code": job["code"],
     } for b in budgets]
 
 
@@ -173,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     existing = read_records(args.out)
     done = {_record_key(r) for r in existing}
     jobs = []
+    code = code_version()
     for family in args.families:
         for label, method, settings in variants:
             for seed in seeds:
@@ -180,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
                         "mode": args.mode, "batch_size": args.batch_size, "seed": seed}
                 missing = [b for b in budgets if _record_key({**base, "budget": b}) not in done]
                 if missing:
-                    jobs.append({**base, "method": method, "budgets": missing})
+                    jobs.append({**base, "method": method, "budgets": missing, "code": code})
     # longest first, so the two workers finish together
     jobs.sort(key=lambda j: -max(j["budgets"]) * (50 if j["method"] not in ("erm", "drm", "gdrm")
                                                   else 1))
@@ -223,6 +239,10 @@ def main(argv: list[str] | None = None) -> int:
         print(family_table(stats, family, labels, mode=args.mode, batch_size=args.batch_size,
                            budgets=budgets))
         print()
+    versions = sorted({r.get("code", "unknown") for r in records})
+    if len(versions) > 1:
+        print(f"**Warning**: these records come from {len(versions)} code versions {versions}; "
+              "use a new --out to compare samplers on one version.\n")
     print("## Summary (final CVaR_0.9 against ERM)\n")
     print("\n".join(summary_lines(stats, args.families, labels, mode=args.mode,
                                   batch_size=args.batch_size, budgets=budgets)))
