@@ -30,6 +30,8 @@ def test_killed_run_resumes_to_identical_files(tmp_path, reference, point):
                f"{after} metric records")
     kill9(proc)
     assert not (run_dir / "result.json").exists()
+    if point in (0, 1):  # the kill must land where the resume has no checkpoint to start from
+        assert not (run_dir / "checkpoint.pt").exists()
 
     if point == 1:  # without --resume: refused, pointing at --resume
         again = run_cli(*args)
