@@ -50,7 +50,8 @@ class PerItemModel(RiskModel):
             updates of a batch of 16; long enough for the feature prior to see hundreds of
             evaluations, short enough to follow a learner whose risks halve in that time).
         features: "linear" (the raw row plus a constant; works with no tuning) or "rff"
-            (`num_features` random Fourier features of width `lengthscale`, plus a constant).
+            (`num_features` random Fourier features of width `lengthscale`, plus a constant;
+            scoring costs `n x num_features` cosines, so seconds for a million rows).
         num_features: random Fourier features (only with "rff").
         lengthscale: RBF lengthscale in feature units (only with "rff").
         weight_prior_std: prior std of each regression weight, in standardised risk units.
@@ -248,12 +249,12 @@ class PerItemModel(RiskModel):
     def _num_basis(self) -> int:
         return 1 + (self.num_features if self.features == "rff" else self.dim)
 
-    def _basis(self, x: np.ndarray) -> np.ndarray:
+    def _basis(self, x: np.ndarray, constant: bool = True) -> np.ndarray:
         if self.features == "rff":
             body = math.sqrt(2.0 / self.num_features) * np.cos(x @ self._omega + self._phase)
         else:
             body = x
-        return np.concatenate([np.ones((x.shape[0], 1)), body], axis=1)
+        return np.concatenate([np.ones((x.shape[0], 1)), body], axis=1) if constant else body
 
     def _label_moments(self) -> tuple[float, float]:
         weight, mean, m2 = self._label
@@ -298,13 +299,16 @@ class PerItemModel(RiskModel):
         weights, chol = self._posterior()
         eps = standard_normal((chol.shape[0], m), generator)
         draws = weights[:, None] + np.linalg.solve(chol.T, eps)  # p x m, cov = precision^-1
-        return (self._basis(x) @ draws).T
+        # the constant column enters as an offset: no n x p copy of a million rows
+        return (self._basis(x, constant=False) @ draws[1:] + draws[0]).T
 
     def _items(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per row: how far its draw moves from `f` to the item's own mean, that mean, and the
         std of the item's own part (`tau` for items never seen)."""
         noise, tau2 = self._variances()
         n = x.shape[0]
+        if self._size == 0:
+            return np.zeros(n), np.zeros(n), np.full(n, math.sqrt(tau2))
         found = np.fromiter(map(self._index.get, _row_keys(x), repeat(-1)), dtype=np.int64,
                             count=n)
         seen = np.flatnonzero(found >= 0)
@@ -343,7 +347,8 @@ class PerItemModel(RiskModel):
         if self._size == self._rows.shape[0]:
             capacity = max(1024, 2 * self._size)
             rows, stats = np.zeros((capacity, self.dim)), np.zeros((capacity, 5))
-            rows[:self._size], stats[:self._size] = self._rows[:self._size], self._stats[:self._size]
+            rows[:self._size] = self._rows[:self._size]
+            stats[:self._size] = self._stats[:self._size]
             self._rows, self._stats = rows, stats
         self._rows[self._size] = row
         self._stats[self._size] = 0.0
@@ -416,7 +421,8 @@ def _merge(moments: np.ndarray, values: np.ndarray, weights: np.ndarray | None =
     batch_m2 = float(np.sum(weights * (values - batch_mean) ** 2))
     total = weight + n
     delta = batch_mean - mean
-    return np.array([total, mean + delta * n / total, m2 + batch_m2 + delta**2 * weight * n / total])
+    m2 = m2 + batch_m2 + delta**2 * weight * n / total
+    return np.array([total, mean + delta * n / total, m2])
 
 
 def _row_keys(x: np.ndarray) -> list[bytes]:
