@@ -101,11 +101,14 @@ def test_measuring_pcc_does_not_change_the_run():
         assert often["final"][key] == rarely["final"][key]
 
 
-def test_checkpoints_equal_separate_shorter_runs():
-    long = run_landscape("cliff", "drm", budget=20, batch_size=8, seed=0, checkpoints=[7])
-    short = run_landscape("cliff", "drm", budget=7, batch_size=8, seed=0)
+@pytest.mark.parametrize("method,budget,mark", [("drm", 20, 7), ("pdts", 6, 3)])
+def test_checkpoints_equal_separate_shorter_runs(method, budget, mark):
+    # the grid script runs every budget as a checkpoint of one trajectory; this is why it may
+    long = run_landscape("cliff", method, budget=budget, batch_size=8, seed=0,
+                         checkpoints=[mark], pcc_every=mark)
+    short = run_landscape("cliff", method, budget=mark, batch_size=8, seed=0, pcc_every=mark)
     assert _strip_timing(short)["final"] == {
-        k: v for k, v in long["checkpoints"]["7"].items() if k != "ms_per_iteration"}
+        k: v for k, v in long["checkpoints"][str(mark)].items() if k != "ms_per_iteration"}
 
 
 def test_settings_reach_the_sampler_and_picks_can_be_recorded():
