@@ -71,6 +71,10 @@ class TD3Config(Section):
     train_freq: int = setting(1, "vector-env steps per update round", minimum=1)
     gradient_steps: int = setting(1, "gradient steps per round of `train_freq * n_envs` "
                                   "transitions entering training", minimum=1)
+    buffer_rng: str = setting("own", "replay minibatches from the buffer's own seeded stream, "
+                              "or from NumPy's global stream like SB3's buffers (the paper "
+                              "presets: reproduces the published numbers)",
+                              choices=("own", "sb3-global"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,6 +138,8 @@ class DRBenchmark(Benchmark):
                          "risk_learner": dataclasses.asdict(RiskLearnerConfig.dr())}
                 sampler = {**{k: v for k, v in extra.items() if k in accepted}, **sampler}
         td3 = TD3Config().to_dict()
+        if preset != "default":
+            td3["buffer_rng"] = "sb3-global"
         if preset == "paper":
             td3["gradient_steps"] = 10  # one update per stored transition with 10 envs
         return {
@@ -269,6 +275,7 @@ class DRExperiment:
             action_noise=NormalActionNoise(np.zeros(act_dim),
                                            td3.action_noise_sigma * np.ones(act_dim)),
             replay_buffer_class=TaskReplayBuffer,
+            replay_buffer_kwargs={"sb3_global_rng": td3.buffer_rng == "sb3-global"},
             policy_kwargs={"net_arch": list(td3.net_arch)}, policy_delay=td3.policy_delay,
             target_policy_noise=td3.target_policy_noise,
             target_noise_clip=td3.target_noise_clip, seed=_int_seed(s_model), device="cpu",

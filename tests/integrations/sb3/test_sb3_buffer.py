@@ -85,6 +85,23 @@ def test_sampling_uses_the_buffers_own_seeded_generator():
     np.testing.assert_array_equal(a.sample_indices(64), first)
 
 
+def test_sb3_global_rng_draws_what_sb3s_own_buffers_draw():
+    # the DR paper presets reproduce published numbers only if minibatches come from NumPy's
+    # global stream, in the same calls SB3's buffers make
+    buffer = held_buffer(sb3_global_rng=True)
+    buffer.judge([0, 1, 2], [1.0, 1.0, 1.0])
+    np.random.seed(11)
+    drawn = buffer.sample_indices(32)
+    np.random.seed(11)
+    np.testing.assert_array_equal(drawn, np.random.randint(0, buffer.pos, size=32))
+    assert buffer.seeded
+    clone = pickle.loads(pickle.dumps(buffer))
+    np.random.seed(12)
+    first = clone.sample_indices(8)
+    np.random.seed(12)
+    np.testing.assert_array_equal(buffer.sample_indices(8), first)
+
+
 def test_the_callback_seeds_an_unseeded_buffer_from_the_model_seed(make_toy, toy_space):
     from stable_baselines3 import TD3
 

@@ -54,7 +54,7 @@ class TaskReplayBuffer(ReplayBuffer):
                  action_space: spaces.Space, device: torch.device | str = "auto",
                  n_envs: int = 1, optimize_memory_usage: bool = False,
                  handle_timeout_termination: bool = True, hold: bool = False,
-                 seed: SeedLike = None) -> None:
+                 seed: SeedLike = None, sb3_global_rng: bool = False) -> None:
         if optimize_memory_usage:
             raise InputDataError("TaskReplayBuffer does not support optimize_memory_usage=True")
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=1,
@@ -62,6 +62,7 @@ class TaskReplayBuffer(ReplayBuffer):
                          handle_timeout_termination=handle_timeout_termination)
         self.source_envs = int(n_envs)
         self.hold = bool(hold)
+        self.sb3_global_rng = bool(sb3_global_rng)
         self.seed(seed)
         self.weights = np.zeros(self.buffer_size, dtype=np.float64)
         self._held: dict[int, list[tuple[Any, ...]]] = {}
@@ -74,10 +75,14 @@ class TaskReplayBuffer(ReplayBuffer):
 
     def seed(self, seed: SeedLike) -> None:
         """Restart the minibatch sampling stream from `seed` (None: fresh OS entropy)."""
+        if self.sb3_global_rng:
+            self._rng, self.seeded = _GlobalStream(), True
+            return
         self._rng = numpy_rng(seed_sequence(seed))
         self.seeded = seed is not None
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        state.setdefault("sb3_global_rng", False)
         self.__dict__.update(state)
         if "_rng" not in state:  # pickled before the buffer had its own generator
             self.seed(None)
@@ -190,3 +195,21 @@ class TaskReplayBuffer(ReplayBuffer):
 
     def sample(self, batch_size: int, env: Any = None) -> Any:
         return self._get_samples(self.sample_indices(batch_size), env=env)
+
+
+class _GlobalStream:
+    """NumPy's global stream behind the Generator methods the buffer uses.
+
+    The one deliberate use of global `np.random` in pdts: SB3's own buffers and TD3's action
+    noise draw from it in turn (SB3 seeds it), so `sb3_global_rng=True` reproduces results
+    published with SB3-style buffers exactly (the DR paper presets; tested in
+    tests/integrations/sb3/test_sb3_buffer.py).
+    """
+
+    @staticmethod
+    def integers(low: int, high: int, size: int) -> np.ndarray:
+        return np.random.randint(low, high, size=size)
+
+    @staticmethod
+    def random(size: int) -> np.ndarray:
+        return np.random.random(size)
