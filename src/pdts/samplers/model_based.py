@@ -31,7 +31,7 @@ from pdts.risk_models import RiskLearnerConfig, RiskModel, make_risk_model
 from pdts.samplers.base import TaskSampler
 from pdts.seeding import SeedLike, torch_generator
 from pdts.selection import Diverse, TopK
-from pdts.spaces import TaskSpace
+from pdts.spaces import FiniteSpace, IndexedSpace, TaskSpace
 
 Selector = Callable[[np.ndarray, np.ndarray, np.ndarray, int], np.ndarray]
 
@@ -48,7 +48,8 @@ class ModelBasedSampler(TaskSampler):
         pool_size: candidate pool size `B_hat`; must be >= `batch_size`.
         model_inputs: feed the risk learner "unit"-cube coordinates or "raw" identifiers.
         risk_model: the risk model: a name from `pdts.available_risk_models()` or a
-            `RiskModel` instance built for this space's dimension. Default: DEFAULT_RISK_MODEL.
+            `RiskModel` instance built for this space's dimension. Default:
+            `default_risk_model(space)`.
         risk_model_settings: settings for a risk model given by name.
         risk_learner: the authors' neural process with these settings (a `RiskLearnerConfig`
             or a dict of its fields); shorthand for `risk_model="neural_process"`.
@@ -98,7 +99,7 @@ class ModelBasedSampler(TaskSampler):
         self.random_fraction = float(random_fraction)
         self.acquisition, self.selector = acquisition, selector
         self.track_pearson = bool(track_pearson)
-        self.model = _build_model(space.dim, risk_model, risk_model_settings, risk_learner,
+        self.model = _build_model(space, risk_model, risk_model_settings, risk_learner,
                                   self._streams[1])
         self._zgen = torch_generator(self._streams[2])
 
@@ -228,12 +229,19 @@ class MPTSPlusD(ModelBasedSampler):
                          **options)
 
 
-#: the risk model of samplers built without `risk_model=` or `risk_learner=`
-DEFAULT_RISK_MODEL = "random_features"
+def default_risk_model(space: TaskSpace) -> str:
+    """The risk model of samplers built without `risk_model=` or `risk_learner=`.
+
+    Chosen on the landscape suite (docs/results/landscapes.md): random-feature BLR with
+    forgetting for continuous spaces; per-item posteriors with a feature prior for finite
+    pools, where neighbouring rows need not share difficulty.
+    """
+    return "per_item" if isinstance(space, (FiniteSpace, IndexedSpace)) else "random_features"
 
 
-def _build_model(dim: int, risk_model: Any, settings: dict[str, Any] | None,
+def _build_model(space: TaskSpace, risk_model: Any, settings: dict[str, Any] | None,
                  risk_learner: Any, seed: np.random.SeedSequence) -> RiskModel:
+    dim = space.dim
     if risk_learner is not None:
         if risk_model not in (None, "neural_process"):
             raise InputDataError("`risk_learner` configures the neural process; got it together "
@@ -256,7 +264,7 @@ def _build_model(dim: int, risk_model: Any, settings: dict[str, Any] | None,
                                  f"got a model of dimension {risk_model.dim}")
         return risk_model
     if risk_model is None:
-        risk_model = DEFAULT_RISK_MODEL
+        risk_model = default_risk_model(space)
     if not isinstance(risk_model, str):
         raise InputDataError("`risk_model` must be a name from pdts.available_risk_models() or "
                              f"a RiskModel instance; got {type(risk_model).__name__}")
