@@ -1,21 +1,28 @@
-"""Speed of the core on this machine: subset selection, risk-learner update and scoring.
+"""Speed of the core on this machine: selection, risk-model updates, scoring, whole runs.
 
-Run: python benchmarks/core_speed.py   (prints a markdown table; one torch thread)
-Targets (issue 2): selection B=16 of N=512 (d=2) < 1 ms; B=100 of N=6400 (d=8) < 50 ms;
-B=32 of N=10^6 (d=8) < 1 s.
+Run: python benchmarks/core_speed.py [--quick] [--sinusoid-iterations N]
+(prints a markdown table; one torch thread). Targets: selection B=16 of N=512 (d=2) < 1 ms;
+B=100 of N=6400 (d=8) < 50 ms; default PDTS proposing B=32 from a 10^6 pool (d=8: pool draw,
+scoring and selection) < 0.5 s; a default-preset sinusoid PDTS run <= 1.25x an ERM run, both
+measured here side by side (interleaved, best of `--repeats`).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
 import pdts
 from pdts.acquisition import PosteriorSampling, UpperConfidenceBound
-from pdts.risk_learner import RiskLearner, RiskLearnerConfig
+from pdts.risk_models import RiskLearner, RiskLearnerConfig
 from pdts.testing import reference_select_diverse
 
 
@@ -32,6 +39,9 @@ def best_of(fn, repeats: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--sinusoid-iterations", type=int, default=2000,
+                        help="iterations of each side-by-side sinusoid run (0: skip)")
+    parser.add_argument("--repeats", type=int, default=2, help="sinusoid runs per method")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
@@ -63,11 +73,57 @@ def main() -> None:
             t = best_of(lambda: acq(model, pool, gen), reps if n < 10**6 else 2)
             rows.append((f"scoring N={n}, d={d}: {label}", t, None, ""))
 
+    for name in pdts.available_risk_models():
+        if name in ("neural_process", "per_item"):
+            continue  # the neural process is timed above; per_item is for finite pools
+        model = pdts.make_risk_model(name, 8, seed=0)
+        gen = torch.Generator().manual_seed(0)
+        for _ in range(40):  # past the early refits, into the steady state
+            x = rng.random((16, 8))
+            model.update(x, x[:, 0], gen)
+        t = best_of(lambda: model.update(x, x[:, 0], gen), reps)
+        rows.append((f"risk model {name}: update, batch 16, d=8 (steady state)", t, None, ""))
+
+    space = pdts.Box(np.zeros(8), np.ones(8))
+    sampler = pdts.make_sampler("pdts", space, batch_size=32, pool_size=10**6, seed=0)
+    for _ in range(3):
+        tasks = sampler.sample()
+        sampler.update(tasks, tasks[:, 0])
+    t = best_of(sampler.sample, 3)
+    rows.append(("default PDTS sample(): B=32 from a 10^6 pool, d=8 (draw, score, select)", t,
+                 0.5, f"risk model {type(sampler.model).__name__}"))
+
+    if args.sinusoid_iterations:
+        rows.append(sinusoid_ratio(args.sinusoid_iterations, args.repeats))
+
     print("| operation | time | target | note |\n|---|---|---|---|")
     for label, t, target, note in rows:
+        if isinstance(target, str):  # a ratio row
+            print(f"| {label} | x{t:.3f} | {target} | {note} |")
+            continue
         verdict = "" if target is None else f"< {target * 1e3:g} ms " + (
             "(met)" if t < target else "(MISSED)")
         print(f"| {label} | {t * 1e3:.3f} ms | {verdict} | {note} |")
+
+
+def sinusoid_ratio(iterations: int, repeats: int) -> tuple[str, float, str, str]:
+    """Whole default-preset sinusoid runs of ERM and PDTS, interleaved; ratio of best totals."""
+    best: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(repeats):
+            for method in ("erm", "pdts"):
+                run_dir = Path(tmp) / f"{method}{r}"
+                subprocess.run([sys.executable, "-m", "pdts", "run", "sinusoid", "--method",
+                                method, "--seed", "0", "--run-dir", str(run_dir), "--quiet",
+                                "--set", f"iterations={iterations}"], check=True,
+                               stdout=subprocess.DEVNULL)
+                timing = json.loads((run_dir / "result.json").read_text())["timing"]
+                total = timing["train_s"] + timing["eval_s"] + timing.get("checkpoint_s", 0.0)
+                best[method] = min(best.get(method, float("inf")), total)
+    ratio = best["pdts"] / best["erm"]
+    verdict = "<= x1.25 " + ("(met)" if ratio <= 1.25 else "(MISSED)")
+    return (f"sinusoid run, {iterations} iterations: PDTS / ERM total time", ratio, verdict,
+            f"ERM {best['erm']:.1f} s, PDTS {best['pdts']:.1f} s")
 
 
 if __name__ == "__main__":

@@ -37,10 +37,7 @@ def _trains(name):
 
 
 def _spaces_for(name):
-    # model_based.py (LEAD) sizes the risk model by space.dim, not space.feature_dim, so the
-    # model-based samplers cannot run on an indexed space with features yet: see the xfail test
-    # in tests/samplers/test_base.py
-    return [key for key in SPACES if not (key == "indexed_features" and _trains(name))]
+    return list(SPACES)
 
 
 _TRAINED: dict = {}

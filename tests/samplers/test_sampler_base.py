@@ -153,16 +153,7 @@ def test_samplers_run_on_an_indexed_space(name):
     assert state["space"]["fingerprint"] == INDEXED.fingerprint
 
 
-def _needs_feature_inputs(name):
-    if not pdts.samplers.method_info(name).trains_risk_model:
-        return name
-    return pytest.param(name, marks=pytest.mark.xfail(strict=True, reason=(
-        "model_based.py (LEAD) builds the risk model for space.dim inputs and feeds it "
-        "space.to_unit(tasks), which has space.feature_dim columns; it should use "
-        "space.feature_dim (and space.features(tasks) for raw inputs / raw distances)")))
-
-
-@pytest.mark.parametrize("name", [_needs_feature_inputs(n) for n in pdts.available_samplers()])
+@pytest.mark.parametrize("name", pdts.available_samplers())
 def test_samplers_run_on_an_indexed_space_with_features(name):
     sampler = _make(name, INDEXED_WITH_FEATURES, batch_size=8)
     for _ in range(2):

@@ -39,7 +39,7 @@ import torch
 from pdts.benchmarks.base import Benchmark
 from pdts.errors import MissingDependencyError
 from pdts.experiments import Evaluation, Metric, RunConfig, Schedule, Section, setting
-from pdts.risk_learner import RiskLearnerConfig
+from pdts.risk_models import RiskLearnerConfig
 from pdts.samplers import make_sampler, method_info, sampler_settings
 from pdts.seeding import numpy_rng, seed_sequence, spawn
 from pdts.spaces import TaskSpace

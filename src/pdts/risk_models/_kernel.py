@@ -137,6 +137,21 @@ class FourierFeatures:
         proj *= math.sqrt(2.0 * hyper.outputscale / self.num_features)
         return proj
 
+    def evaluate(self, x: np.ndarray, hyper: Hyper, weights: np.ndarray) -> np.ndarray:
+        """`phi(x) @ weights` (`n x m`), in float32 torch chunks: scoring 10^6 candidates is
+        dominated by the `n x F` cosines, which torch vectorises and threads."""
+        omega = torch.from_numpy(self.omega / hyper.lengthscale[:, None]).float()
+        phase = torch.from_numpy(self.phase).float()
+        w = torch.from_numpy(weights * math.sqrt(2.0 * hyper.outputscale / self.num_features))
+        w = w.float()
+        out = torch.empty(len(x), weights.shape[1], dtype=torch.float64)
+        xt = torch.from_numpy(np.ascontiguousarray(x))
+        for start in range(0, len(x), 65536):
+            part = xt[start:start + 65536].float()
+            proj = torch.addmm(phase, part, omega).cos_()
+            out[start:start + 65536] = (proj @ w).double()
+        return out.numpy()
+
     def state(self) -> list[np.ndarray]:
         return [self.omega.copy(), self.phase.copy()]
 

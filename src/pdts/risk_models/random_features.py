@@ -23,7 +23,6 @@ from pdts.risk_models.base import RiskModel, standard_normal
 from pdts.risk_models.gp import cholesky, refit_due, solve_lower
 from pdts.seeding import SeedLike, spawn, torch_generator
 
-CHUNK = 65536
 CLIP = 5.0  # standardised labels beyond this many stds are winsorised
 
 
@@ -148,11 +147,8 @@ class RandomFeatureModel(RiskModel):
     def sample(self, x, num_samples, generator):
         x = np.asarray(x, dtype=np.float64)
         weights = self._weights(num_samples, generator)
-        out = np.empty((num_samples, len(x)))
-        for start in range(0, len(x), CHUNK):
-            out[:, start:start + CHUNK] = (self.features(x[start:start + CHUNK], self.hyper)
-                                           @ weights).T
-        return torch.from_numpy(out)
+        return torch.from_numpy(np.ascontiguousarray(
+            self.features.evaluate(x, self.hyper, weights).T))
 
     def predict(self, x, generator=None, num_samples=20):
         x = np.asarray(x, dtype=np.float64)

@@ -104,7 +104,8 @@ class ModelBasedSampler(TaskSampler):
         self._zgen = torch_generator(self._streams[2])
 
     def _model_x(self, tasks: np.ndarray) -> np.ndarray:
-        return self.space.to_unit(tasks) if self.model_inputs == "unit" else tasks
+        return self.space.to_unit(tasks) if self.model_inputs == "unit" else (
+            self.space.features(tasks))
 
     def _propose(self) -> np.ndarray:
         if self.num_updates < self.warmup_updates:
@@ -116,10 +117,12 @@ class ModelBasedSampler(TaskSampler):
                 f"{self.batch_size} > {pool.shape[0]}"
             )
         unit_pool = self.space.to_unit(pool)
-        model_x = unit_pool if self.model_inputs == "unit" else pool
+        raw_pool = self.space.features(pool)  # the tasks themselves, except for id spaces
+        model_x = unit_pool if self.model_inputs == "unit" else raw_pool
         scores = self.acquisition(self.model, model_x, self._zgen)
         n_model = self.batch_size - math.floor(self.batch_size * self.random_fraction + 1e-9)
-        picked = np.asarray(self.selector(pool, unit_pool, scores, n_model), dtype=np.int64)
+        picked = np.asarray(self.selector(raw_pool, unit_pool, scores, n_model),
+                            dtype=np.int64)
         if n_model < self.batch_size:
             # pool members are i.i.d. from the prior, so the first unpicked ones are a random draw
             rest = np.setdiff1d(np.arange(pool.shape[0]), picked, assume_unique=True)
@@ -241,7 +244,7 @@ def default_risk_model(space: TaskSpace) -> str:
 
 def _build_model(space: TaskSpace, risk_model: Any, settings: dict[str, Any] | None,
                  risk_learner: Any, seed: np.random.SeedSequence) -> RiskModel:
-    dim = space.dim
+    dim = space.feature_dim
     if risk_learner is not None:
         if risk_model not in (None, "neural_process"):
             raise InputDataError("`risk_learner` configures the neural process; got it together "

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from pdts.errors import UnknownNameError
-from pdts.risk_learner import RiskLearnerConfig
+from pdts.risk_models import RiskLearnerConfig
 from pdts.samplers.base import TaskSampler
 from pdts.samplers.baselines import DRM, ERM, GDRM
 from pdts.samplers.model_based import MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP
