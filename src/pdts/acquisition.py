@@ -35,7 +35,7 @@ class UpperConfidenceBound(Acquisition):
     """`gamma0 * mean + gamma1 * std` of the predicted risk over `num_samples` joint draws.
 
     The std is the unbiased sample std across draws (as the authors compute it). Defaults are the
-    sinusoid settings (notes Sec. 2.1); DR and Meta-RL use `num_samples=50, gamma1=5`.
+    authors' sinusoid settings; their DR and Meta-RL settings are `num_samples=50, gamma1=5`.
     """
 
     gamma0: float = 1.0
