@@ -92,11 +92,15 @@ def execute(spec: RunSpec, resume: bool = False, progress: Callable[[int, int], 
             ) -> dict[str, Any]:
     """Run one spec in this process (skipping it if already finished)."""
     import torch
+    from threadpoolctl import threadpool_limits
 
     from pdts.benchmarks.registry import get_benchmark
 
     # one thread per run: with several runs per machine, extra threads only fight for cores
+    # (NumPy/SciPy's OpenBLAS too: its spinning threads made a 256 x 256 Cholesky 1000x slower
+    # next to another busy run)
     torch.set_num_threads(1)
+    threadpool_limits(1)
     run_dir = RunDir(spec.run_dir)
     if run_dir.finished:
         run_dir.read_result()  # a damaged result is reported, naming the file, not skipped
