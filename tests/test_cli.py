@@ -109,6 +109,7 @@ def test_a_folder_with_a_live_writer_is_refused_before_anything_starts(tmp_path,
 
 
 def test_progress_bar_counts_whole_iterations(tmp_path, capsys):
+    pytest.importorskip("tqdm")
     assert main(["run", "sinusoid", "--method", "erm", "--out", str(tmp_path), *TINY]) == 0
     err = capsys.readouterr().err
     assert "4/4" in err and not re.search(r"\d\.\d+/", err), err
