@@ -1,5 +1,8 @@
 """Shared test fixtures: the toy task-conditioned env of the integration tests.
 
+The suite runs on one torch and one BLAS thread: its matrices are small, and spare threads
+only spin (a loaded 2-core machine made small factorisations orders of magnitude slower).
+
 `ToyTaskEnv` pays reward = its task at every step, so an episode's return says which task it
 really ran (return = task * length), and its episodes have random lengths (1..`max_len`, from
 the env's own seeded RNG) so sub-envs fall out of step. Like many user envs it only has a
@@ -10,8 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
+from threadpoolctl import threadpool_limits
 
 from pdts.spaces import Box
+
+torch.set_num_threads(1)
+threadpool_limits(1)
 
 TOY_SPACE = Box([0.0], [1.0], names=["level"])
 
