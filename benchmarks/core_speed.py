@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 import pdts
 from pdts.acquisition import PosteriorSampling, UpperConfidenceBound
@@ -44,6 +45,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="sinusoid runs per method")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    threadpool_limits(1)  # one BLAS thread too, as every pdts run uses (see pdts.grid.execute)
     rng = np.random.default_rng(0)
     reps = 3 if args.quick else 20
     rows = []
