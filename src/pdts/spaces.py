@@ -62,9 +62,10 @@ class TaskSpace(ABC):
     def features(self, tasks: np.ndarray) -> np.ndarray:
         """The raw coordinates that describe `n x d` tasks: `n x feature_dim` float64.
 
-        The identifiers themselves by default; an `IndexedSpace` maps ids to their feature rows.
+        The identifiers themselves by default (not copied: samplers call this on every candidate
+        pool); an `IndexedSpace` maps ids to their feature rows.
         """
-        return np.array(tasks, dtype=np.float64)
+        return np.asarray(tasks, dtype=np.float64)
 
     @abstractmethod
     def to_unit(self, tasks: np.ndarray) -> np.ndarray:

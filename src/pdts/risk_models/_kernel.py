@@ -159,6 +159,12 @@ class FourierFeatures:
         self.omega, self.phase = np.array(state[0]), np.array(state[1])
 
 
+def recency_weight(age: np.ndarray | float, half_life: float) -> np.ndarray | float:
+    """`0.5 ** (age / half_life)`: an evaluation's weight after `age` evaluations (1 if 0)."""
+    return 0.5 ** (np.asarray(age, dtype=np.float64) / half_life) if half_life > 0 else (
+        np.ones_like(np.asarray(age, dtype=np.float64)))
+
+
 def standardise(y: np.ndarray, weights: np.ndarray | None = None, clip: float = 5.0
                 ) -> tuple[np.ndarray, float, float]:
     """Weighted z-scores clipped to `[-clip, clip]`, with the mean and std used."""

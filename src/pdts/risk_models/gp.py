@@ -17,7 +17,9 @@ import scipy.linalg
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
-from pdts.risk_models._kernel import FourierFeatures, Hyper, fit_hyper, rbf, standardise
+from pdts.risk_models._kernel import (
+    FourierFeatures, Hyper, fit_hyper, rbf, recency_weight, standardise,
+)
 from pdts.risk_models.base import RiskModel, standard_normal
 from pdts.seeding import SeedLike, spawn, torch_generator
 
@@ -98,7 +100,7 @@ class GaussianProcess(RiskModel):
     def _targets(self) -> tuple[np.ndarray, np.ndarray]:
         """Standardised labels and per-point noise inflation of the window."""
         age = self.evaluations - self.t
-        scale = 2.0 ** (age / self.half_life) if self.half_life > 0 else np.ones_like(age)
+        scale = 1.0 / recency_weight(age, self.half_life)
         ys, _, _ = standardise(self.y, 1.0 / scale)
         return ys, scale
 

@@ -18,7 +18,9 @@ import scipy.linalg
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
-from pdts.risk_models._kernel import FourierFeatures, Hyper, fit_hyper, standardise
+from pdts.risk_models._kernel import (
+    FourierFeatures, Hyper, fit_hyper, recency_weight, standardise,
+)
 from pdts.risk_models.base import RiskModel, standard_normal
 from pdts.risk_models.gp import cholesky, refit_due, solve_lower
 from pdts.seeding import SeedLike, spawn, torch_generator
@@ -80,9 +82,6 @@ class RandomFeatureModel(RiskModel):
         self.s_y += float(w @ y)
         self.s_yy += float(w @ (y * y))
 
-    def _decay(self, evaluations: int) -> float:
-        return 0.5 ** (evaluations / self.half_life) if self.half_life > 0 else 1.0
-
     # ---------------------------------------------------------------- learning
     def update(self, x, risks, generator):
         self.num_updates += 1
@@ -99,23 +98,21 @@ class RandomFeatureModel(RiskModel):
         if self.fit_steps and len(self.y) >= 2 and refit_due(self.num_updates, self.refit_every):
             recent = slice(-self.fit_points, None)
             age = self.evaluations - self.t[recent]
-            scale = 2.0 ** (age / self.half_life) if self.half_life > 0 else np.ones_like(age)
-            ys, _, _ = standardise(self.y[recent], 1.0 / scale, CLIP)
+            weight = recency_weight(age, self.half_life)
+            ys, _, _ = standardise(self.y[recent], weight, CLIP)
+            scale = 1.0 / weight
             self.hyper = fit_hyper(self.x[recent], ys, self.hyper, noise_scale=scale,
                                    steps=self.fit_steps)
             self._reset_stats()  # the basis changed: rebuild the statistics from the window
-            self._add(self.x, self.y, self._decay_of(self.evaluations - self.t))
+            self._add(self.x, self.y, recency_weight(self.evaluations - self.t, self.half_life))
         else:
-            decay = self._decay(n)
+            decay = float(recency_weight(n, self.half_life))
             for name in ("s_pp", "s_p", "s_py"):
                 getattr(self, name).__imul__(decay)
             self.s_1, self.s_y, self.s_yy = (decay * self.s_1, decay * self.s_y,
                                              decay * self.s_yy)
             self._add(x, risks, np.ones(n))
         return {"noise": self.hyper.noise, "lengthscale": float(np.min(self.hyper.lengthscale))}
-
-    def _decay_of(self, age: np.ndarray) -> np.ndarray:
-        return 0.5 ** (age / self.half_life) if self.half_life > 0 else np.ones_like(age)
 
     def _scale(self) -> tuple[float, float]:
         mean = self.s_y / self.s_1
