@@ -204,9 +204,8 @@ def make_dr_env(env_id: str, max_episode_steps: int | None = None, **kwargs: Any
     """`gymnasium.make(env_id)` with the pdts envs registered (picklable for SubprocVecEnv)."""
     import gymnasium
 
-    from pdts.envs import register_envs
+    import pdts.envs  # noqa: F401  (importing registers the ids, also in SubprocVecEnv workers)
 
-    register_envs()
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = int(max_episode_steps)
     return gymnasium.make(env_id, **kwargs)
@@ -233,7 +232,7 @@ class DRExperiment:
             from stable_baselines3.common.noise import NormalActionNoise
             from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-            from pdts.envs import register_envs
+            import pdts.envs  # noqa: F401  (registers the ids)
             from pdts.integrations.sb3 import (
                 TaskReplayBuffer,
                 TaskSamplingCallback,
@@ -242,7 +241,6 @@ class DRExperiment:
         except ImportError as exc:  # pragma: no cover
             raise _missing() from exc
         torch.set_num_threads(1)
-        register_envs()
         self._TD3 = TD3
         self.cfg = cfg
         self.schedule = Schedule(cfg.total_steps, cfg.eval_every_steps, cfg.log_every_steps)
@@ -365,7 +363,7 @@ class DRExperiment:
     def _counters(self) -> dict[str, int]:
         cb = self.callback
         return {"env_steps_total": cb.env_steps_total, "env_steps_trained": cb.env_steps_trained,
-                "gradient_updates": int(self.model._n_updates)}
+                "gradient_updates": self.callback.gradient_updates}
 
     # ---------------------------------------------------------------- evaluation
     def _rollouts(self, tasks: np.ndarray, episodes: int, seed0: int, pool: str,
