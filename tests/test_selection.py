@@ -197,10 +197,45 @@ def test_pruned_candidates_never_win_so_the_picks_match_the_loop_reference(objec
     points = rng.random((800, 2))
     scores = transform_scores(rng.normal(size=800), "rank")
     weight = 2.0 / (16 * 15) if objective == "sum" else 0.05
-    kept = _contenders(points, 0.5 * scores, 16, weight, objective)
+    kept = _contenders(points, 0.5 * scores, 16, weight, objective, np.zeros(2), np.ones(2))
     assert kept is not None and len(kept) < 800  # something was pruned
     gamma = 2.0 if objective == "sum" else 0.05
     picks = pdts.select_diverse(points, scores, 16, gamma, objective=objective)
     assert np.isin(picks, kept).all()
     np.testing.assert_array_equal(
         picks, reference_select_diverse(points, scores, 16, gamma, objective=objective))
+
+
+@pytest.mark.parametrize("objective", ["sum", "min", "sum_squared"])
+@pytest.mark.parametrize("dim", [2, 8])
+def test_large_pool_ranks_only_the_contenders_and_picks_as_if_it_ranked_the_whole_pool(
+        objective, dim):
+    from pdts.selection import LARGE_POOL, _ranked_contenders, transform_scores
+    rng = np.random.default_rng(dim)
+    n = LARGE_POOL
+    points, scores = rng.random((n, dim)), rng.normal(size=n)
+    gamma = {"sum": 2.0, "min": 0.05, "sum_squared": 0.5}[objective]
+    weight = gamma if objective == "min" else gamma / (32 * 31)
+    kept, base, _ = _ranked_contenders(points, scores, 32, weight, objective, 0.5,
+                                    np.zeros(dim), np.ones(dim))
+    assert kept is not None and len(kept) < n // 2  # the shortcut was taken
+    ranks = transform_scores(scores, "rank")
+    np.testing.assert_array_equal(base, 0.5 * ranks[kept])
+    full = pdts.select_diverse(points, ranks, 32, gamma, objective=objective)
+    for bounds in (None, (0.0, 1.0)):
+        fused = pdts.select_diverse(points, scores, 32, gamma, objective=objective,
+                                    score_transform="rank", bounds=bounds)
+        np.testing.assert_array_equal(fused, full)
+
+
+def test_large_pool_rank_shortcut_handles_tied_scores():
+    from pdts.selection import LARGE_POOL
+    rng = np.random.default_rng(0)
+    points = rng.random((LARGE_POOL, 3))
+    scores = np.round(rng.normal(size=LARGE_POOL), 1)  # about 60 distinct values
+    picks = pdts.select_diverse(points, scores, 16, 2.0, score_transform="rank")
+    assert len(set(picks.tolist())) == 16
+    # ties rank in some fixed order: every pick is a top-scored candidate or a far one
+    again = pdts.select_diverse(points, scores, 16, 2.0, score_transform="rank")
+    np.testing.assert_array_equal(picks, again)
+    assert scores[picks].min() >= np.quantile(scores, 0.5)

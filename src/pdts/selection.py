@@ -97,6 +97,8 @@ def select_diverse(
     objective: str = "sum",
     score_scale: float = 0.5,
     pair_normalise: bool = True,
+    score_transform: str = "none",
+    bounds: tuple[Any, Any] | None = None,
 ) -> np.ndarray:
     """Greedy diversity-regularised selection of `k` of `n` candidates.
 
@@ -112,6 +114,13 @@ def select_diverse(
             code and in Borodin's algorithm; 0 ignores the scores).
         pair_normalise: divide the "sum"/"sum_squared" term by `k (k - 1)` like the authors'
             sinusoid code (ignored for "min").
+        score_transform: `transform_scores` applied to `scores` over the pool first. For pools
+            of `LARGE_POOL` or more, "rank" ranks only the candidates that can win a round
+            (tied scores rank in an arbitrary but fixed order, as in `transform_scores`).
+        bounds: `(low, high)` of a box known to contain every point, e.g. `(0, 1)` for
+            unit-cube coordinates; it only bounds the distance terms to skip candidates that
+            cannot win a round, so a box that misses points can change the picks. None: the
+            points' own bounding box (two passes over a large pool).
 
     Returns:
         `k` distinct indices into `points`, in the order they were picked.
@@ -120,6 +129,7 @@ def select_diverse(
     gamma = check_nonnegative(gamma, "gamma")
     score_scale = check_nonnegative(score_scale, "score_scale")
     check_choice(objective, "objective", OBJECTIVES)
+    check_choice(score_transform, "score_transform", TRANSFORMS)
     n = points.shape[0]
     weight = gamma
     if objective != "min" and pair_normalise and k > 1:
@@ -128,11 +138,22 @@ def select_diverse(
     # whole pool, so halving its bytes halves the time; candidates whose objective values agree
     # to float32's 7 digits are interchangeable for a greedy heuristic
     dtype = np.float32 if n >= LARGE_POOL else np.float64
-    kept = _contenders(points, score_scale * scores, k, weight, objective)
-    if kept is not None:
-        points, scores, n = points[kept], scores[kept], kept.shape[0]
-    points = np.ascontiguousarray(points, dtype=dtype)
-    base = (score_scale * scores).astype(dtype, copy=False)
+    low, high = _box(points, bounds)
+    kept, base = None, None
+    if dtype is np.float32 and score_transform == "rank" and score_scale > 0 and k < n:
+        kept, base, points32 = _ranked_contenders(points, scores, k, weight, objective,
+                                                  score_scale, low, high)
+    if base is None:
+        scores = transform_scores(scores, score_transform)
+        kept = _contenders(points, score_scale * scores, k, weight, objective, low, high)
+        if kept is not None:
+            scores = scores[kept]
+        base = score_scale * scores
+        points = np.ascontiguousarray(points if kept is None else points[kept], dtype=dtype)
+    else:
+        points = points32
+    n = points.shape[0]
+    base = base.astype(dtype, copy=False)
     weight = dtype(weight)
     # squared distances from the newest pick via |x|^2 - 2 x.p + |p|^2: one mat-vec per round
     # instead of an n x d difference array (about 3x faster for large pools)
@@ -164,8 +185,16 @@ def select_diverse(
     return chosen if kept is None else kept[chosen]
 
 
+def _box(points: np.ndarray, bounds: tuple[Any, Any] | None) -> tuple[np.ndarray, np.ndarray]:
+    if bounds is None:
+        return points.min(axis=0), points.max(axis=0)
+    d = points.shape[1]
+    low, high = (np.broadcast_to(as_float_array(b, "bounds"), (d,)) for b in bounds)
+    return low, high
+
+
 def _contenders(points: np.ndarray, base: np.ndarray, k: int, weight: float,
-                objective: str) -> np.ndarray | None:
+                objective: str, low: np.ndarray, high: np.ndarray) -> np.ndarray | None:
     """Indices (ascending) of the candidates that can win some round of the greedy, or None if
     all can. Exact: the distance term of any candidate is at most `reach` (its bound over a
     batch inside the pool's bounding box), and some candidate among the `k` best by score is
@@ -175,7 +204,7 @@ def _contenders(points: np.ndarray, base: np.ndarray, k: int, weight: float,
     n = points.shape[0]
     if k >= n:
         return None
-    span = points.max(axis=0) - points.min(axis=0)
+    span = high - low
     diam2 = float(span @ span)
     reach = weight * {"sum": (k - 1) * math.sqrt(diam2), "sum_squared": (k - 1) * diam2,
                       "min": math.sqrt(diam2)}[objective]
@@ -183,6 +212,53 @@ def _contenders(points: np.ndarray, base: np.ndarray, k: int, weight: float,
     kth = np.partition(base, n - k)[n - k]
     keep = base + reach >= kth
     return None if keep.all() else np.flatnonzero(keep)
+
+
+def _ranked_contenders(points: np.ndarray, scores: np.ndarray, k: int, weight: float,
+                       objective: str, score_scale: float, low: np.ndarray, high: np.ndarray
+                       ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """`_contenders` for rank-transformed scores of a large pool without ranking all of it.
+
+    Returns (contender indices ascending, their `score_scale * rank / n`, their points in
+    float32), or (None, None, None) when
+    nearly every candidate is a contender (then ranking the whole pool costs no more). Ranks are
+    ordinal (ties in a fixed order). Two exact cuts: only the `m` best ranks can beat the k-th best with
+    the largest distance term of any candidate (a partition, no sort of the pool), then each of
+    those is kept only if its own bound, from the farthest corner of the pool's bounding box
+    from it, reaches the k-th best.
+    """
+    n = points.shape[0]
+    span = high - low
+    # float32 distances |x|^2 - 2 x.p + |p|^2 can exceed the true ones by up to about
+    # 2 sqrt(eps32) max|x| each: part of the bound, so that no winner is ever cut
+    slack = 1e-3 * float(np.sqrt(np.maximum(low * low, high * high).sum())) + 1e-12
+    terms = {"sum": k - 1, "sum_squared": k - 1, "min": 1}[objective]
+
+    def reach(far: np.ndarray | float) -> np.ndarray | float:
+        far = far * (1 + 1e-5) + slack
+        return weight * terms * (far * far if objective == "sum_squared" else far)
+
+    kth = score_scale * ((n - k + 1) / n)
+    # one rank of margin for the rounding of this float comparison; the second cut is exact
+    lowest_rank = math.ceil((kth - reach(math.sqrt(float(span @ span)))) * n / score_scale) - 1
+    m = n - max(1, lowest_rank) + 1
+    if m > n // 2:
+        return None, None, None
+    threshold = np.partition(scores, n - m)[n - m]
+    top = scores > threshold
+    tied = np.flatnonzero(scores == threshold)
+    top[tied[len(tied) - (m - int(top.sum())):]] = True
+    top = np.flatnonzero(top)
+    ranks = np.empty(m)
+    ranks[np.argsort(scores[top])] = np.arange(n - m + 1, n + 1)
+    base = score_scale * (ranks / n)
+    sub = points[top].astype(np.float32)
+    # the farthest corner is (high - low) / 2 + |x - mid| away along each axis
+    off = np.abs(sub - ((low + high) / 2).astype(np.float32))
+    off += (span / 2).astype(np.float32)
+    far = np.sqrt(np.einsum("nd,nd->n", off, off), dtype=np.float64)
+    keep = base + reach(far) >= kth
+    return top[keep], base[keep], sub[keep]
 
 
 def select_diverse_top(
@@ -296,11 +372,13 @@ class Diverse:
 
     def __call__(self, pool: np.ndarray, unit_pool: np.ndarray, scores: np.ndarray, k: int):
         points = unit_pool if self.coords == "unit" else pool
-        scores = transform_scores(scores, self.score_transform)
         if self.top_fraction is None:
             return select_diverse(points, scores, k, self.gamma, objective=self.objective,
                                   score_scale=self.score_scale,
-                                  pair_normalise=self.pair_normalise)
+                                  pair_normalise=self.pair_normalise,
+                                  score_transform=self.score_transform,
+                                  bounds=(0.0, 1.0) if self.coords == "unit" else None)
+        scores = transform_scores(scores, self.score_transform)
         return select_diverse_top(points, scores, k, self.top_fraction, self.gamma,
                                   objective=self.objective, score_scale=self.score_scale,
                                   pair_normalise=self.pair_normalise)
