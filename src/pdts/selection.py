@@ -387,5 +387,7 @@ class Diverse:
         top = "" if self.top_fraction is None else f", top_fraction={self.top_fraction}"
         transform = ("" if self.score_transform == "none"
                      else f", score_transform={self.score_transform!r}")
+        scale = "" if self.score_scale == 0.5 else f", score_scale={self.score_scale}"
+        pairs = "" if self.pair_normalise else ", pair_normalise=False"
         return (f"Diverse(gamma={self.gamma}, objective={self.objective!r}, "
-                f"coords={self.coords!r}{transform}{top})")
+                f"coords={self.coords!r}{transform}{scale}{pairs}{top})")

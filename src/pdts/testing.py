@@ -7,6 +7,7 @@ third-party samplers can run it in their own test suites.
 from __future__ import annotations
 
 import copy
+import json
 import math
 from collections.abc import Mapping
 from typing import Any, Callable
@@ -109,13 +110,16 @@ def check_sampler(factory: Callable[[int], TaskSampler], iterations: int = 4) ->
     failure rates in `[0, 1]`) is fed risks inside that interval.
 
     Checks: shapes and dtype of `sample()`, tasks inside the space, weights shape and sign,
-    evaluation and update counters, same seed -> same tasks, that a sampler restored from
+    evaluation and update counters, that `describe()` is plain JSON, same seed -> same tasks, that a sampler restored from
     `state_dict()` proposes exactly what the original proposes next, that an empty batch is a
     no-op, and that a rejected `update` or `load_state_dict` leaves the sampler unchanged.
     """
     sampler = factory(0)
     space = sampler.space
     bounds = getattr(sampler, "risk_bounds", None)
+    described = sampler.describe()
+    assert json.loads(json.dumps(described)) == described, "describe() must be plain JSON"
+    assert described["batch_size"] == sampler.batch_size, described
     expected_evals = 0
     for it in range(iterations):
         tasks = sampler.sample()

@@ -184,3 +184,23 @@ def test_progress_reports_integers_up_to_the_budget(tmp_path):
     assert ticks[-1] == (10, 10)
     assert all(isinstance(d, int) and t == 10 for d, t in ticks)
     assert [d for d, _ in ticks] == sorted(d for d, _ in ticks)
+
+
+
+def test_result_names_the_code_and_the_resolved_sampler(tmp_path):
+    import json
+
+    import pdts
+
+    toy = Toy()
+    toy.sampler = pdts.make_sampler("pdts", pdts.Box([0.0], [1.0]), batch_size=2, seed=0)
+    result = run(lambda: toy, CONFIG, RunDir(tmp_path))
+    prov = result["provenance"]
+    assert prov["pdts"] == pdts.__version__
+    assert prov["libraries"]["numpy"] == np.__version__
+    assert prov["commit"] is None or len(prov["commit"]) == 40
+    assert result["sampler"] == toy.sampler.describe()
+    assert result["sampler"]["model"]["name"] == "random_features"  # a default, never set
+    on_disk = json.loads((tmp_path / "result.json").read_text())
+    assert on_disk["sampler"] == result["sampler"] and on_disk["provenance"] == prov
+    assert "sampler" not in _run(tmp_path / "plain")[1]  # optional

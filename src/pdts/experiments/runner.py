@@ -19,6 +19,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 
 from pdts.experiments.summary import summarise
+from pdts.provenance import provenance
 from pdts.runs import RunDir
 
 Progress = Callable[[int, int], None]  # (budget used, budget in total)
@@ -57,6 +58,7 @@ class Experiment(Protocol):
         schedule: the budget and the evaluation and log periods.
         metric: the reported metric; `metric.split` must be a key of `Evaluation.per_task`.
         selection: the eval-record key used for model selection (e.g. "val_mean"), or None.
+        sampler: optional; a `TaskSampler` whose `describe()` goes into the result.
     """
 
     schedule: Schedule
@@ -223,7 +225,11 @@ class _Loop:
             "selected": self.best, "evaluations": int(outcome["evaluations"]),
             "budget": self.schedule.budget, "resumes": self.resumes, "timing": timing,
             "metadata": metadata, "extra": outcome.get("extra", {}),
+            "provenance": provenance(),
         }
+        sampler = getattr(exp, "sampler", None)
+        if hasattr(sampler, "describe"):
+            result["sampler"] = sampler.describe()  # the settings as resolved, defaults included
         self.run_dir.finish(result)
         return result
 

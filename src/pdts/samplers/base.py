@@ -220,6 +220,22 @@ class TaskSampler(ABC):
                 f"`state_dict()`; got {_short(state['rng'])} ({exc})"
             ) from exc
 
+    def describe(self) -> dict[str, Any]:
+        """The sampler as configured, for run records: its registered name, class, and every
+        public setting it holds (numbers, strings and flags as they are; acquisition functions
+        and selectors by their repr; the risk model by its name and settings)."""
+        out: dict[str, Any] = {"sampler": getattr(self, "name", None), "class": type(self).__name__}
+        for key, value in vars(self).items():
+            if key.startswith("_") or key in ("space", "stats"):
+                continue
+            if value is None or isinstance(value, (bool, int, float, str)):
+                out[key] = value
+            elif hasattr(value, "settings") and hasattr(value, "name"):  # a risk model
+                out[key] = {"name": value.name, **value.settings()}
+            elif callable(value):
+                out[key] = repr(value)
+        return out
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(space={self.space!r}, batch_size={self.batch_size})"
 
