@@ -435,6 +435,25 @@ def test_pusher_reward_uses_pre_step_distance():
     assert info["goal_dist"] == pytest.approx(pre_step_dist)
 
 
+def test_pusher_success_is_the_puck_on_the_goal_disc_after_the_step():
+    env = make("pdts/PusherDR-v0")
+    base = env.unwrapped
+    assert base.goal_radius == pytest.approx(0.15)  # the goal disc of assets/pusher3dof.xml
+    _, _, infos = rollout(env, random_actions(env, 20), seed=1)
+    assert not any(info["is_success"] for info in infos[1:])  # starts > 0.45 from the goal
+    for offset, on_goal in ((0.0, True), (0.14, True), (0.16, False)):
+        obs, _ = env.reset(seed=2)
+        qpos, qvel = base.data.qpos.copy(), base.data.qvel.copy()
+        qpos[base._puck_qpos] = base.goal + [offset, 0.0]
+        base.set_state(qpos, qvel)
+        zero = np.zeros(3, np.float32)
+        _, reward, _, _, info = env.step(zero)
+        assert info["is_success"] is on_goal
+        # the reward still reads the pre-step distance and ignores success
+        assert reward == pytest.approx(-info["goal_dist"])
+        assert info["goal_dist"] == pytest.approx(abs(offset), abs=1e-9)
+
+
 # ---------------------------------------------------------------------------------------------
 # ErgoReacher: per-joint force and velocity limits
 # ---------------------------------------------------------------------------------------------
@@ -486,3 +505,22 @@ def test_ergo_reward_and_goal():
         dist = np.linalg.norm(base.tip - base.goal)
         assert info["goal_dist"] == pytest.approx(dist)
         assert reward == pytest.approx(1.0 if dist < 0.016 else -dist)
+
+
+def test_ergo_success_is_the_tip_within_the_reward_radius():
+    env = make("pdts/ErgoReacherDR-v0")
+    base = env.unwrapped
+    _, rewards, infos = rollout(env, random_actions(env, 30), seed=3)
+    for reward, info in zip(rewards, infos[1:]):
+        assert info["is_success"] is (info["goal_dist"] < 0.016)
+        assert bool(reward == 1.0) is info["is_success"]
+    env.reset(seed=4)
+    hold = np.zeros(4, np.float32)
+    for _ in range(30):  # settle at the zero target
+        env.step(hold)
+    base._goal = base.tip
+    _, reward, _, _, info = env.step(hold)
+    assert info["is_success"] is True and reward == 1.0
+    base._goal = base.tip + [0.0, 0.02, 0.0]
+    _, reward, _, _, info = env.step(hold)
+    assert info["is_success"] is False and reward == pytest.approx(-info["goal_dist"])

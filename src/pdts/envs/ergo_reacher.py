@@ -28,7 +28,8 @@ be installed here) on the official `mujoco` bindings; the model is `assets/ergo_
   [0.06, 0.20] m, polar angle in [-90, 90] deg from vertical (all reachable inside the +-pi/2
   target range), drawn from the env's `np_random`.
 - Reward: `-||tip - goal||` (m), or `+1` when closer than 0.016 m (as gym-ergojr). info holds
-  `goal_dist`.
+  `goal_dist` and `is_success` (SB3's key; read at the episode's last step): the tip within that
+  same 0.016 m of the goal after the step.
 - Reset: joint angles U(-0.05, 0.05) rad, at rest.
 """
 
@@ -128,8 +129,9 @@ class ErgoReacherDR(MujocoTaskEnv):
             ctrl[:] = np.clip(KP * (target - qpos), neg_vmax, vmax)
             mujoco.mj_step(model, data)
         dist = self._goal_dist()
-        reward = 1.0 if dist < SUCCESS_DIST else -dist
-        info = self._step_info(goal_dist=dist)
+        success = dist < SUCCESS_DIST
+        reward = 1.0 if success else -dist
+        info = self._step_info(goal_dist=dist, is_success=success)
         return self._get_obs(), reward, False, False, info
 
     # --- helpers ----------------------------------------------------------------------------

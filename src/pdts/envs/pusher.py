@@ -23,6 +23,9 @@ Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-p
   as in the authors' code (so a step's reward does not see the step's own push). The penalty uses
   the action as passed (the physics clamps it to [-1, 1]). Never terminates; info also holds
   `goal_dist` (puck-goal) and `arm_dist` (puck-fingertip), both pre-step.
+- Success (`info["is_success"]`, SB3's key; read at the episode's last step): the puck's centre
+  lies on the goal disc (within its radius, 0.15 m, taken from the model) AFTER the step. The
+  reward does not use it.
 - Reset: arm angles = initial pose + U(-0.1, 0.1) rad, at rest; puck ~ U([0.4, -1.0], [1.2, -0.5]),
   goal ~ U([0.8, -1.2], [1.2, -0.8]) with ||puck - goal|| > 0.45 (the authors' ranges, drawn from
   the env's own `np_random`; theirs used the global `np.random`); a puck that would start in
@@ -69,6 +72,7 @@ class PusherDR(MujocoTaskEnv):
         self._tip_site = model.site("fingertip").id
         self._puck_geom = model.geom("puck_geom").id
         self._goal_mocap = model.body_mocapid[model.body("goal").id]
+        self._goal_radius = float(model.geom("goal_geom").size[0])
         self._goal = np.array([1.0, -1.0])
         self._init_task()
 
@@ -108,10 +112,17 @@ class PusherDR(MujocoTaskEnv):
 
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        info = self._step_info(goal_dist=goal_dist, arm_dist=arm_dist)
+        on_goal = float(np.linalg.norm(self.data.qpos[self._puck_qpos] - self._goal))
+        info = self._step_info(goal_dist=goal_dist, arm_dist=arm_dist,
+                               is_success=on_goal < self._goal_radius)
         return self._get_obs(), reward, False, False, info
 
     # --- helpers ----------------------------------------------------------------------------
+    @property
+    def goal_radius(self) -> float:
+        """Radius of the goal disc (m): the puck is on the goal when its centre is this close."""
+        return self._goal_radius
+
     @property
     def puck_xy(self) -> np.ndarray:
         """Current puck xy."""
