@@ -109,6 +109,23 @@ def test_default_preset_builds_samplers_with_library_defaults():
         authors.close()
 
 
+def test_evaluation_reports_the_success_fraction_of_envs_that_define_success():
+    pusher = _experiment(get_benchmark("pusher"), "erm", "default", eval_episodes=2,
+                         eval_parallel=4)
+    assert 0.0 <= pusher.evaluate().extra["test_success"] <= 1.0  # the goal disc, 0.15 m
+    fractions = []
+    for radius in (0.0, 10.0):  # never, always on the goal
+        for env in pusher._eval_pools["val"]:
+            env.unwrapped._goal_radius = radius
+        fractions.append(pusher.evaluate().extra["test_success"])
+    assert fractions == [0.0, 1.0]
+    pusher.close()
+    lunar = _experiment(get_benchmark("lunarlander"), "erm", "default", eval_episodes=1,
+                        max_episode_steps=20)
+    assert "test_success" not in lunar.evaluate().extra  # LunarLander defines no success
+    lunar.close()
+
+
 @pytest.mark.parametrize("key, value", [
     ("td3.gamma", 1.5), ("n_envs", 0), ("budget_counts", "all"), ("warmup_fraction", 1),
     ("vec_env", "fork"), ("max_episode_steps", 0), ("total_steps", 2.5), ("td3.net_arch", 64),

@@ -368,14 +368,18 @@ class DRExperiment:
 
     # ---------------------------------------------------------------- evaluation
     def _rollouts(self, tasks: np.ndarray, episodes: int, seed0: int, pool: str,
-                  **env_kwargs: Any) -> np.ndarray:
-        """Mean return per task over `episodes` deterministic episodes (batched over envs)."""
+                  **env_kwargs: Any) -> tuple[np.ndarray, np.ndarray | None]:
+        """Mean return per task over `episodes` deterministic episodes (batched over envs), and
+        the fraction of them that ended in success (`info["is_success"]` at the last step; None
+        for envs that do not report it, like LunarLander)."""
         size = self.cfg.eval_parallel
         envs = self._eval_pools.setdefault(pool, [])
         jobs = [(j, e) for j in range(tasks.shape[0]) for e in range(episodes)]
         while len(envs) < min(size, len(jobs)):
             envs.append(self._make_env(**env_kwargs))
         returns = np.zeros((tasks.shape[0], episodes))
+        success = np.zeros((tasks.shape[0], episodes))
+        reports_success = False
         for start in range(0, len(jobs), size):
             group = jobs[start:start + size]
             obs = np.stack([
@@ -389,30 +393,36 @@ class DRExperiment:
                 idx = np.flatnonzero(active)
                 actions, _ = self.model.predict(obs[idx], deterministic=True)
                 for a, k in zip(actions, idx):
-                    o, r, terminated, truncated, _ = envs[k].step(a)
+                    o, r, terminated, truncated, info = envs[k].step(a)
                     obs[k] = o
                     acc[k] += float(r)
                     if terminated or truncated:
                         active[k] = False
+                        if "is_success" in info:
+                            reports_success = True
+                            j, e = group[k]
+                            success[j, e] = float(info["is_success"])
             for k, (j, e) in enumerate(group):
                 returns[j, e] = acc[k]
-        return returns.mean(axis=1)
+        return returns.mean(axis=1), (success.mean(axis=1) if reports_success else None)
 
     def evaluate(self) -> Evaluation:
-        per_task = self._rollouts(self.val_tasks, self.cfg.eval_episodes, EVAL_EPISODE_SEED,
-                                  "val")
+        per_task, success = self._rollouts(self.val_tasks, self.cfg.eval_episodes,
+                                           EVAL_EPISODE_SEED, "val")
         cb = self.callback
-        return Evaluation({"test": per_task}, extra={
-            "env_steps_total": cb.env_steps_total, "env_steps_trained": cb.env_steps_trained,
-            "test_min": float(per_task.min()), "test_std": float(per_task.std())})
+        extra = {"env_steps_total": cb.env_steps_total, "env_steps_trained": cb.env_steps_trained,
+                 "test_min": float(per_task.min()), "test_std": float(per_task.std())}
+        if success is not None:  # Pusher, ErgoReacher: the fraction of successful episodes
+            extra["test_success"] = float(success.mean())
+        return Evaluation({"test": per_task}, extra=extra)
 
     def finish(self) -> dict[str, Any]:
         cfg, cb = self.cfg, self.callback
         if cfg.ood_eval and cfg.ood_tasks:
             t0 = time.perf_counter()
             values = np.asarray(cfg.ood_tasks, dtype=np.float64)
-            per = self._rollouts(values[:, None], cfg.eval_episodes, OOD_EPISODE_SEED, "ood",
-                                 task_low=float(values.min()), task_high=float(values.max()))
+            per, _ = self._rollouts(values[:, None], cfg.eval_episodes, OOD_EPISODE_SEED, "ood",
+                                    task_low=float(values.min()), task_high=float(values.max()))
             self.ood_s += time.perf_counter() - t0
             self.ood = {"name": self.space.names[0].replace("_", " "), "values": values.tolist(),
                         "training_range": [float(self.space.low[0]), float(self.space.high[0])],
