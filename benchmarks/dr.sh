@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates the DR figures in docs/results/dr.md.
-# Usage: bash benchmarks/dr.sh [lunar|lunar-full|pusher|report]...   (default: lunar report)
+# Usage: bash benchmarks/dr.sh [STEP]...   (default: lunar report)
+#   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
+#   issue 11 (1 update per transition): td3-speed erm-search erm-search-report
+#                                       lunar-learn pusher-learn ergo-learn
+#   report
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
 OUT=${OUT:-runs}
@@ -9,6 +13,18 @@ OUT=${OUT:-runs}
 # per task. The paper trains 2e6 steps and evaluates 5 episodes per task: `lunar-full`.
 PRESET=(--preset paper-methods)  # the authors' sampler settings on our protocol
 BUDGET=(--set total_steps=300000 --set eval_every_steps=100000 --set eval_episodes=2)
+# Issue 11: one TD3 update per transition (gradient_steps = n_envs = 10, train_freq 1), Adam 1e-3,
+# the rest of TD3 as above; one schedule for every method. `LEARN_NET` is the width the ERM search
+# (erm-search) chose; the budgets are environment steps per run.
+LEARN=(--set td3.gradient_steps=10 --set td3.learning_rate=0.001)
+LEARN_NET=${LEARN_NET:-[64,64]}
+LUNAR_LEARN_STEPS=${LUNAR_LEARN_STEPS:-300000}
+PUSHER_LEARN_STEPS=${PUSHER_LEARN_STEPS:-300000}
+ERGO_LEARN_STEPS=${ERGO_LEARN_STEPS:-300000}
+LEARN_SEEDS=(0 1 2 3 4)
+# the ERM search: 1 seed, evaluation every 2.5e4 steps on the 100 validation tasks, 1 episode each
+SEARCH=(--methods erm --seeds 0 --backend serial --set total_steps=300000
+        --set eval_every_steps=25000 --set eval_episodes=1 "${LEARN[@]}")
 steps=${*:-lunar report}
 for step in $steps; do
   case $step in
@@ -21,8 +37,42 @@ for step in $steps; do
     pusher)
       pdts grid pusher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds 0 1 2 "${BUDGET[@]}" \
         --out "$OUT/dr-pusher" --resume ;;
+    td3-speed)  # about 15 min under load (1000 updates per configuration)
+      python benchmarks/td3_speed.py --updates 1000 ;;
+    erm-search)  # 2 x 3e5 steps; about 45 CPU min (64-64) and 60 CPU min (128-128) per run
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[64,64]' --tag a64 \
+        --out "$OUT/dr-erm-search" --resume
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --tag b128 \
+        --out "$OUT/dr-erm-search" --resume ;;
+    erm-search-report)  # the learning curves as a table, unfinished runs included
+      python - "$OUT/dr-erm-search" <<'PY'
+import json, pathlib, sys
+from pdts.runs import RunDir
+print("| run | env steps | mean | cvar0.9 | worst task | std |")
+print("|---|---|---|---|---|---|")
+for path in sorted(pathlib.Path(sys.argv[1]).rglob("config.json")):
+    for r in RunDir(path.parent).read_metrics():
+        if r["kind"] == "eval":
+            print(f"| {path.parent.parent.name} | {r['iteration']} | {r['test_mean']:.1f} | "
+                  f"{r['test_cvar0.9']:.1f} | {r['test_min']:.1f} | {r['test_std']:.1f} |")
+PY
+      ;;
+    lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 20 CPU h (see dr.md)
+      pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
+        "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
+        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-lunar-learn" --resume ;;
+    pusher-learn)  # 25 runs x 3e5 steps: about 18 CPU h
+      pdts grid pusher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
+        "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$PUSHER_LEARN_STEPS" \
+        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-pusher-learn" --resume ;;
+    ergo-learn)  # 25 runs x 3e5 steps: about 18 CPU h
+      pdts grid ergoreacher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
+        "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$ERGO_LEARN_STEPS" \
+        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-ergo-learn" --resume ;;
     report)
-      for d in "$OUT"/dr-*; do [ -d "$d" ] && pdts report "$d" > /dev/null; done ;;
-    *) echo "unknown step $step (lunar|lunar-full|pusher|report)"; exit 2 ;;
+      for d in "$OUT"/dr-*; do  # directories with finished runs (the ERM search may have none)
+        [ -n "$(find "$d" -name result.json -print -quit 2>/dev/null)" ] && pdts report "$d" > /dev/null
+      done ;;
+    *) echo "unknown step $step (see the usage line)"; exit 2 ;;
   esac
 done

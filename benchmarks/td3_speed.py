@@ -1,0 +1,178 @@
+"""SB3 TD3 speed on pdts/LunarLanderDR-v0 through the DR benchmark's own code path.
+
+Each configuration builds the `DRExperiment` that `pdts grid lunarlander --methods erm --set ...`
+would build (same config resolution, TaskSamplingCallback, TaskReplayBuffer, one torch thread),
+fills the buffer past `learning_starts`, then times three things on it:
+
+- **loop**: `experiment.train` over `--updates` gradient updates at the configuration's own
+  schedule (what a run spends per budget step: env steps, callback, updates);
+- **updates only**: `model.train(gradient_steps=--updates)` on the filled buffer;
+- **collection only**: the same loop with the update schedule set to 0 updates per transition.
+
+Levers: network widths, minibatch size, n_envs (one update per transition: `gradient_steps =
+n_envs`, `train_freq=1`), and two ways to cut per-update overhead on CPU: PyTorch's fused Adam
+(`fused=True`, swapped into the actor's and critics' optimizers) and `nn.Module.compile()` (in
+place, so SB3's state_dict keys and checkpoints are unchanged) of the four networks. The learning
+rate does not change the cost of an update and is not measured. Rates are per CPU second of this
+process (the machine is shared) and per wall second. Prints a markdown table and the machine load
+(`/proc/loadavg`) before and after.
+
+    OMP_NUM_THREADS=1 python benchmarks/td3_speed.py [--updates 1000] [--only NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    net_arch: tuple[int, ...]
+    batch: int = 256
+    n_envs: int = 1
+    gradient_steps: int | None = None  # None: n_envs (one update per transition)
+    fused_adam: bool = False
+    compile: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+CASES = [
+    # the schedule of docs/results/dr.md's budget runs: 0.1 updates per transition
+    Case("dr.md budget runs (1 update / 10 transitions)", (256, 256), 256, 10, gradient_steps=1),
+    Case("64-64", (64, 64)),
+    Case("128-128", (128, 128)),
+    Case("256-256", (256, 256)),
+    Case("400-300", (400, 300)),
+    Case("64-64, batch 100", (64, 64), 100),
+    Case("128-128, batch 100", (128, 128), 100),
+    Case("256-256, batch 100", (256, 256), 100),
+    Case("64-64, 4 envs", (64, 64), 256, 4),
+    Case("64-64, 10 envs", (64, 64), 256, 10),
+    Case("256-256, 10 envs", (256, 256), 256, 10),
+    Case("64-64, fused Adam", (64, 64), fused_adam=True),
+    Case("256-256, fused Adam", (256, 256), fused_adam=True),
+    Case("64-64, compiled", (64, 64), compile=True),
+    Case("256-256, compiled", (256, 256), compile=True),
+]
+
+
+def load() -> str:
+    with open("/proc/loadavg") as fh:
+        return " ".join(fh.read().split()[:3])
+
+
+def build(case: Case) -> Any:
+    from pdts.benchmarks.dr import DRConfig, DRExperiment
+    from pdts.benchmarks.registry import get_benchmark
+
+    overrides = {
+        "total_steps": 10_000_000, "n_envs": case.n_envs,
+        "td3.net_arch": list(case.net_arch), "td3.batch_size": case.batch,
+        "td3.train_freq": 1,
+        "td3.gradient_steps": case.gradient_steps or case.n_envs, **case.extra,
+    }
+    config = get_benchmark("lunarlander").resolve("erm", 0, overrides=overrides)
+    return DRExperiment(DRConfig.from_dict(config))
+
+
+def speed_up(exp: Any, case: Case) -> float:
+    """Apply the case's fusing levers; returns the seconds they took (compilation)."""
+    model = exp.model
+    t0 = time.perf_counter()
+    if case.fused_adam:
+        for net in (model.actor, model.critic):
+            lr = net.optimizer.param_groups[0]["lr"]
+            net.optimizer = torch.optim.Adam(net.parameters(), lr=lr, fused=True)
+    if case.compile:
+        for net in (model.actor, model.actor_target, model.critic, model.critic_target):
+            net.compile()
+        model.train(gradient_steps=4, batch_size=model.batch_size)  # trigger compilation
+    return time.perf_counter() - t0
+
+
+def _timed(fn: Any) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of this process) of `fn()`."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def measure(case: Case, updates: int) -> dict[str, Any]:
+    exp = build(case)
+    cb, model = exp.callback, exp.model
+    exp.train(exp.cfg.td3.learning_starts + 500)  # fill the buffer, warm the caches
+    compile_s = speed_up(exp, case)
+    rate = cb.updates_per_transition
+
+    # the loop at the case's own schedule
+    s0, u0 = exp.counter(), cb.gradient_updates
+    loop_wall, loop_cpu = _timed(lambda: exp.train(s0 + int(updates / rate)))
+    loop_steps, loop_updates = exp.counter() - s0, cb.gradient_updates - u0
+
+    train_wall, train_cpu = _timed(
+        lambda: model.train(gradient_steps=updates, batch_size=model.batch_size))
+
+    cb.updates_per_transition = 0.0
+    s0 = exp.counter()
+    collect_wall, collect_cpu = _timed(lambda: exp.train(s0 + updates))
+    collect_steps = exp.counter() - s0
+    exp.close()
+    return {
+        "case": case.name, "net": "-".join(map(str, case.net_arch)), "batch": case.batch,
+        "n_envs": case.n_envs, "rate": rate,
+        "loop_steps_cpu": loop_steps / loop_cpu, "loop_updates_cpu": loop_updates / loop_cpu,
+        "loop_steps_wall": loop_steps / loop_wall,
+        "updates_cpu": updates / train_cpu, "collect_steps_cpu": collect_steps / collect_cpu,
+        "cpu_share": (loop_cpu + train_cpu + collect_cpu) / (loop_wall + train_wall
+                                                             + collect_wall),
+        "compile_s": compile_s if case.compile else None,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--updates", type=int, default=1000,
+                        help="gradient updates (and collection steps) per measurement")
+    parser.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                        help="run only the cases whose name contains one of these strings")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    cases = [c for c in CASES if not args.only or any(s in c.name for s in args.only)]
+    before, t_all = load(), time.perf_counter()
+    rows = []
+    for case in cases:
+        rows.append(measure(case, args.updates))
+        r = rows[-1]
+        print(f"# {r['case']}: loop {r['loop_steps_cpu']:.0f} steps per CPU s, "
+              f"{r['updates_cpu']:.0f} updates per CPU s alone, CPU share {r['cpu_share']:.2f} "
+              f"(load {load()})", flush=True)
+    print(f"\nSB3 TD3 on pdts/LunarLanderDR-v0 (ERM, DR benchmark code path), {args.updates} "
+          f"updates per measurement; torch {torch.__version__}, 1 thread, "
+          f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+          f"load average (1/5/15 min) {before} before, {load()} after; "
+          f"{time.perf_counter() - t_all:.0f} s in all. Rates are per CPU second this process "
+          "received (less sensitive to the other jobs on the machine than wall rates, but not "
+          "free of them: shared caches); the wall rate and the CPU share show the "
+          "contention.\n")
+    print("| configuration | net | batch | n_envs | updates / transition | loop steps/s | "
+          "loop updates/s | updates/s (updates only) | steps/s (collection only) | "
+          "loop steps/s (wall) | CPU share |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        name = r["case"] + (f" ({r['compile_s']:.0f} s to compile)" if r["compile_s"] else "")
+        print(f"| {name} | {r['net']} | {r['batch']} | {r['n_envs']} | {r['rate']:g} | "
+              f"{r['loop_steps_cpu']:.0f} | {r['loop_updates_cpu']:.0f} | "
+              f"{r['updates_cpu']:.0f} | {r['collect_steps_cpu']:.0f} | "
+              f"{r['loop_steps_wall']:.0f} | {r['cpu_share']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
