@@ -6,12 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from torch.func import grad
+from torch.func import grad, vmap
 
 from pdts.errors import InputDataError
 from pdts.metarl.episodes import Episodes
 from pdts.metarl.maml_trpo import MAMLTRPO, MAMLSettings, adapt, inner_loss
-from pdts.metarl.policy import flatten, forward, init_policy, kl_normal, log_prob, unflatten
+from pdts.metarl.policy import (
+    batched_forward, flatten, forward, init_policy, kl_normal, log_prob, unflatten,
+)
 from pdts.metarl.trpo import TRPOSettings, conjugate_gradient, trpo_step
 
 K, T, N, O, A = 3, 6, 4, 3, 2
@@ -187,3 +189,28 @@ def test_adapt_is_one_gradient_step():
     torch.testing.assert_close(adapted["w0"][1], one["w0"])
     g = grad(inner_loss)(params, support.obs[1], support.actions[1], adv[1], support.mask[1])
     torch.testing.assert_close(one["w0"], params["w0"] - 0.5 * g["w0"])
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_batched_forward_gives_vmaps_numbers_exactly(dtype):
+    # the rollouts use it instead of vmap(forward); bit-equality keeps runs as before
+    g = torch.Generator().manual_seed(3)
+    params = init_policy(10, 2, generator=g, dtype=dtype)
+    stacked = {k: v + 0.1 * torch.randn((20,) + v.shape, generator=g, dtype=dtype)
+               for k, v in params.items()}
+    obs = torch.randn(20, 20, 10, generator=g, dtype=dtype)
+    mean, std = batched_forward(stacked, obs)
+    ref_mean, ref_std = vmap(forward)(stacked, obs)
+    assert torch.equal(mean, ref_mean) and torch.equal(std, ref_std)
+    shared_mean, shared_std = forward(params, obs)  # shared parameters need no vmap at all
+    ref_mean, ref_std = vmap(forward, in_dims=(None, 0))(params, obs)
+    assert torch.equal(shared_mean, ref_mean) and torch.equal(shared_std.expand(20, 2), ref_std)
+
+
+def test_gradient_and_loss_equal_the_separate_calls_exactly():
+    _, _, obj = _objective(weights=torch.tensor([0.2, 1.0, 1.8], dtype=torch.float64))
+    gradient, value = obj.gradient_and_loss()
+    assert torch.equal(gradient, obj.gradient())
+    assert value == float(obj.loss(obj.theta))
+    loss, kl = obj.loss_and_kl(obj.theta)
+    assert float(loss) == value and float(kl) == float(obj.kl(obj.theta))

@@ -176,11 +176,13 @@ class MetaRLExperiment(IterationCounted):
 
     def __init__(self, cfg: MetaRLConfig) -> None:
         from pdts.metarl.maml_trpo import MAMLTRPO, MAMLSettings
+        from pdts.metarl.memory import keep_freed_memory
         from pdts.metarl.policy import init_policy
         from pdts.metarl.rollout import BatchedSampler
         from pdts.metarl.trpo import TRPOSettings
 
         torch.set_num_threads(1)
+        keep_freed_memory()  # the outer step page-faults its memory in again otherwise
         self.cfg = cfg
         self.schedule = Schedule(cfg.iterations, cfg.eval_every, cfg.log_every)
         self.family = _family(cfg.env_id)()

@@ -20,13 +20,15 @@ import dataclasses
 from typing import Any
 
 import torch
-from torch.func import grad, vjp, vmap
+from torch.func import grad, grad_and_value, vjp, vmap
 
 from pdts.errors import InputDataError
 from pdts.metarl import baseline
 from pdts.metarl.advantages import discounted_returns, episode_mean, gae, normalize
 from pdts.metarl.episodes import Episodes
-from pdts.metarl.policy import Params, flatten, forward, kl_normal, log_prob, unflatten
+from pdts.metarl.policy import (
+    Params, flatten, forward, kl_normal, log_density, log_prob, unflatten,
+)
 from pdts.metarl.trpo import TRPOResult, TRPOSettings, trpo_step
 
 
@@ -140,8 +142,8 @@ class MAMLTRPO:
         keep = torch.nonzero(w > 0).squeeze(-1)
         batch = self.batch(support.select(keep), query.select(keep))
         obj = self.objective(batch, w[keep])
-        result = trpo_step(obj.theta, obj.loss, obj.loss_and_kl, obj.gradient(), obj.hvp,
-                           self.trpo)
+        gradient, before = obj.gradient_and_loss()
+        result = trpo_step(obj.theta, before, obj.loss_and_kl, gradient, obj.hvp, self.trpo)
         self.params = {k: v.clone() for k, v in unflatten(result.params, self.params).items()}
         return result
 
@@ -162,39 +164,64 @@ class _Objective:
             self.old_logp = vmap(log_prob)(adapted, batch.q_obs, batch.q_act)
             self.old_mean, self.old_std = vmap(forward)(adapted, batch.q_obs)
 
+    def _adapted(self, params: Params, s_obs, s_act, s_adv, s_mask, q_obs):
+        new = adapt(params, s_obs, s_act, s_adv, s_mask, self.lr)
+        return forward(new, q_obs)
+
+    def _task_loss(self, params: Params, s_obs, s_act, s_adv, s_mask, q_obs, q_act, q_adv,
+                   q_mask, old_logp):
+        mean, std = self._adapted(params, s_obs, s_act, s_adv, s_mask, q_obs)
+        logp = log_density(mean, std, q_act)
+        return -episode_mean(torch.exp(logp - old_logp) * q_adv, q_mask)
+
+    def _task_kl(self, params: Params, s_obs, s_act, s_adv, s_mask, q_obs, q_mask, old_mean,
+                 old_std):
+        mean, std = self._adapted(params, s_obs, s_act, s_adv, s_mask, q_obs)
+        return episode_mean(kl_normal(mean, std, old_mean, old_std), q_mask)
+
     def _task(self, params: Params, s_obs, s_act, s_adv, s_mask, q_obs, q_act, q_adv, q_mask,
               old_logp, old_mean, old_std):
-        new = adapt(params, s_obs, s_act, s_adv, s_mask, self.lr)
-        mean, std = forward(new, q_obs)
-        logp = log_prob(new, q_obs, q_act)
+        mean, std = self._adapted(params, s_obs, s_act, s_adv, s_mask, q_obs)
+        logp = log_density(mean, std, q_act)
         loss = -episode_mean(torch.exp(logp - old_logp) * q_adv, q_mask)
         kl = episode_mean(kl_normal(mean, std, old_mean, old_std), q_mask)
         return loss, kl
 
-    def _per_task(self, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        b = self.batch
-        return vmap(self._task, in_dims=(None,) + (0,) * 11)(
-            unflatten(theta, self.like), b.s_obs, b.s_act, b.s_adv, b.s_mask, b.q_obs, b.q_act,
-            b.q_adv, b.q_mask, self.old_logp, self.old_mean, self.old_std)
-
+    # The loss and the KL each get their own per-task function (rather than one returning
+    # both) so that the gradient and the Fisher graph do not compute the other's terms.
     def loss(self, theta: torch.Tensor) -> torch.Tensor:
-        losses, _ = self._per_task(theta)
+        b = self.batch
+        losses = vmap(self._task_loss, in_dims=(None,) + (0,) * 9)(
+            unflatten(theta, self.like), b.s_obs, b.s_act, b.s_adv, b.s_mask, b.q_obs, b.q_act,
+            b.q_adv, b.q_mask, self.old_logp)
         return (self.weights * losses).sum()
 
     def kl(self, theta: torch.Tensor) -> torch.Tensor:
-        return self._per_task(theta)[1].mean()
+        b = self.batch
+        return vmap(self._task_kl, in_dims=(None,) + (0,) * 8)(
+            unflatten(theta, self.like), b.s_obs, b.s_act, b.s_adv, b.s_mask, b.q_obs, b.q_mask,
+            self.old_mean, self.old_std).mean()
 
     def loss_and_kl(self, theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        b = self.batch
         with torch.no_grad():
-            losses, kls = self._per_task(theta)
+            losses, kls = vmap(self._task, in_dims=(None,) + (0,) * 11)(
+                unflatten(theta, self.like), b.s_obs, b.s_act, b.s_adv, b.s_mask, b.q_obs,
+                b.q_act, b.q_adv, b.q_mask, self.old_logp, self.old_mean, self.old_std)
         return (self.weights * losses).sum(), kls.mean()
 
     def gradient(self) -> torch.Tensor:
         return grad(self.loss)(self.theta)
 
+    def gradient_and_loss(self) -> tuple[torch.Tensor, float]:
+        """The surrogate's gradient and its value at `theta` (the line search's reference)."""
+        gradient, value = grad_and_value(self.loss)(self.theta)
+        return gradient, float(value)
+
     def hvp(self, v: torch.Tensor) -> torch.Tensor:
         # reverse-over-reverse with the graph of grad(kl) built once: the conjugate gradient
-        # calls this 11 times (measured 0.19 s per product vs 0.68 s for forward-over-reverse)
+        # calls this 11 times (measured 0.19 s per product vs 0.68 s for forward-over-reverse;
+        # a Gauss-Newton product J'MJv via linearize + vjp: 0.21 s vs 0.25 s, and 3 s to build)
         if self._kl_vjp is None:
             self._kl_vjp = vjp(grad(self.kl), self.theta)[1]
         return self._kl_vjp(v)[0]

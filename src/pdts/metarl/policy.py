@@ -57,11 +57,33 @@ def forward(params: Params, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tens
     return mean, std
 
 
+def batched_forward(params: Params, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """`vmap(forward)` over stacked parameters `(K, ...)` and `obs (K, N, o)`, without vmap.
+
+    The rollouts call the policy once per env step; vmap's per-call dispatch cost about 1 ms
+    there, five times the arithmetic. The ops are the ones vmap batches `forward` into (matmul
+    on the stacked weights, broadcast bias), so the numbers are identical (tested). Returns the
+    mean `(K, N, a)` and the std `(K, a)`.
+    """
+    h = obs
+    for i in range(n_hidden(params)):
+        h = torch.relu(torch.matmul(h, params[f"w{i}"].transpose(-1, -2))
+                       + params[f"b{i}"].unsqueeze(-2))
+    mean = torch.matmul(h, params["mu_w"].transpose(-1, -2)) + params["mu_b"].unsqueeze(-2)
+    std = torch.exp(torch.clamp(params["log_std"], min=math.log(MIN_STD)))
+    return mean, std
+
+
+def log_density(mean: torch.Tensor, std: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """Log-density of `actions (..., a)` under `N(mean, std)`, summed over action dims."""
+    z = (actions - mean) / std
+    return (-0.5 * z * z - torch.log(std) - 0.5 * _LOG_2PI).sum(-1)
+
+
 def log_prob(params: Params, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
     """Log-density of `actions (..., a)` at `obs (..., o)`, summed over action dims: `(...)`."""
     mean, std = forward(params, obs)
-    z = (actions - mean) / std
-    return (-0.5 * z * z - torch.log(std) - 0.5 * _LOG_2PI).sum(-1)
+    return log_density(mean, std, actions)
 
 
 def kl_normal(mean_p: torch.Tensor, std_p: torch.Tensor, mean_q: torch.Tensor,

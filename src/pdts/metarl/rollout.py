@@ -3,8 +3,9 @@
 `BatchedSampler` keeps one `MjModel` per task slot (only families whose task changes the model
 need their own; the others share one) and one `MjData` per trajectory. Per env step it makes ONE
 batched policy forward for all `K x N` trajectories, then a Python loop does only `mj_step` and
-the family's `read` per trajectory; observations and rewards are computed for all trajectories
-at once by the family (the same code as the Gymnasium env). Speed against a gymnasium vector env
+one copy of the family's state views (`TaskFamily.state_views`, kept per `MjData`) per
+trajectory; observations and rewards are computed for all trajectories at once by the family
+(the same code as the Gymnasium env). Speed against a gymnasium vector env
 of the same envs: `benchmarks/metarl_speed.py` (docs/results/metarl.md).
 """
 
@@ -13,12 +14,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import torch
-from torch.func import vmap
 
 from pdts.envs.metarl._family import TaskFamily
 from pdts.errors import InputDataError
 from pdts.metarl.episodes import Episodes
-from pdts.metarl.policy import Params, forward
+from pdts.metarl.policy import Params, batched_forward, forward
 
 
 class BatchedSampler:
@@ -39,6 +39,7 @@ class BatchedSampler:
             raise InputDataError(f"`horizon` must be an integer >= 1; got {horizon!r}")
         self._models: list[mujoco.MjModel] = []
         self._datas: list[mujoco.MjData] = []
+        self._views: list[tuple[np.ndarray, list[np.ndarray]]] = []  # (ctrl, state views)
         self.env_steps = 0
 
     def _model(self, k: int) -> mujoco.MjModel:
@@ -70,8 +71,10 @@ class BatchedSampler:
         for k, model in enumerate(models):
             fam.apply_task(model, tasks[k])
         while len(self._datas) < m:
-            self._datas.append(mujoco.MjData(fam.model))
-        datas = self._datas[:m]
+            data = mujoco.MjData(fam.model)
+            self._datas.append(data)
+            self._views.append((data.ctrl, fam.state_views(data)))
+        datas, views = self._datas[:m], self._views[:m]
         slot_model = [models[i // n] for i in range(m)]
         slot_task = np.repeat(tasks, n, axis=0)                       # (M, d)
         before, after = np.zeros((m, fam.state_dim)), np.zeros((m, fam.state_dim))
@@ -84,20 +87,30 @@ class BatchedSampler:
         rewards, task_rewards = np.zeros((horizon, m)), np.zeros((horizon, m))
         mask = np.zeros((horizon, m))
         alive = np.ones(m, dtype=bool)
-        policy = vmap(forward, in_dims=(0 if batched_params else None, 0))
+        policy = batched_forward if batched_params else forward
+        mj_step, frame_skip = mujoco.mj_step, fam.FRAME_SKIP
+        own_step = type(fam).step is not TaskFamily.step
         for t in range(horizon):
             with torch.no_grad():
                 mean, std = policy(params, torch.as_tensor(obs.reshape(k_tasks, n, -1),
                                                            dtype=dtype))
                 noise = torch.randn(mean.shape, generator=generator, dtype=dtype)
-                actions = (mean + std.reshape(k_tasks, 1, -1) * noise).double().numpy()
+                std = std.reshape(-1, 1, mean.shape[-1])  # (K or 1, 1, a)
+                actions = (mean + std * noise).double().numpy()
             actions = actions.reshape(m, -1)
             out_obs[t], out_act[t] = obs, actions
             clipped = np.clip(actions, -1.0, 1.0)
             live = np.flatnonzero(alive)
-            for i in live:
-                fam.step(slot_model[i], datas[i], clipped[i])
-                fam.read(datas[i], after[i])
+            if own_step:
+                for i in live:
+                    fam.step(slot_model[i], datas[i], clipped[i])
+                    np.concatenate(views[i][1], out=after[i])
+            else:  # `TaskFamily.step` inlined on the kept views (3 of ~50 us per env step)
+                for i in live:
+                    ctrl, state = views[i]
+                    ctrl[:] = clipped[i]
+                    mj_step(slot_model[i], datas[i], nstep=frame_skip)
+                    np.concatenate(state, out=after[i])
             r, tr, done = fam.reward(before, after, clipped, slot_task)
             rewards[t, live], task_rewards[t, live], mask[t, live] = r[live], tr[live], 1.0
             self.env_steps += live.size

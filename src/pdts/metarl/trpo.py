@@ -59,7 +59,7 @@ class TRPOResult:
     backtracks: int
 
 
-def trpo_step(theta: Vector, loss: Callable[[Vector], Vector],
+def trpo_step(theta: Vector, loss: Callable[[Vector], Vector] | float,
               loss_and_kl: Callable[[Vector], tuple[Vector, Vector]],
               grad: Vector, hvp: Callable[[Vector], Vector],
               settings: TRPOSettings = TRPOSettings()) -> TRPOResult:
@@ -67,7 +67,8 @@ def trpo_step(theta: Vector, loss: Callable[[Vector], Vector],
 
     Args:
         theta: current parameters (flat).
-        loss: the surrogate at `theta` (for `loss_before`; no gradient needed).
+        loss: the surrogate at `theta` (for `loss_before`), or a function computing it there
+            (no gradient needed); pass the value when the gradient's pass already gave it.
         loss_and_kl: the surrogate and the mean KL from the old policy, at a candidate vector.
         grad: gradient of the surrogate at `theta`.
         hvp: Fisher-vector product (the KL's Hessian at `theta`) without damping.
@@ -78,7 +79,7 @@ def trpo_step(theta: Vector, loss: Callable[[Vector], Vector],
     direction = conjugate_gradient(damped, grad, settings.cg_iters)
     shs = 0.5 * (direction @ damped(direction))
     step = direction / torch.sqrt(shs / settings.max_kl)
-    before = float(loss(theta))
+    before = float(loss(theta)) if callable(loss) else float(loss)
     size = 1.0
     for k in range(settings.ls_steps):
         candidate = theta - size * step

@@ -78,10 +78,17 @@ class TaskFamily(ABC):
               rng: np.random.Generator) -> None:
         """Set the initial state of an episode (noise from `rng`)."""
 
+    def state_views(self, data: mujoco.MjData) -> list[np.ndarray]:
+        """Views into `data` whose concatenation is a state row (`read`): `qpos`, `qvel`.
+
+        The batched sampler keeps these per `MjData` (they alias its memory, so they follow
+        every step): fetching `data.qpos` anew costs about as much as copying it.
+        """
+        return [data.qpos, data.qvel]
+
     def read(self, data: mujoco.MjData, out: np.ndarray) -> None:
         """Copy what `observe` and `reward` need into the row `out (state_dim,)`."""
-        out[:self.nq] = data.qpos
-        out[self.nq:self.nq + self.nv] = data.qvel
+        np.concatenate(self.state_views(data), out=out)
 
     def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray) -> None:
         """Apply `action` (already clipped to [-1, 1]) and advance one env step."""

@@ -52,11 +52,8 @@ class ReacherPosFamily(TaskFamily):
         qvel[-2:] = 0.0
         set_state(model, data, qpos, qvel)
 
-    def read(self, data, out):
-        super().read(data, out)
-        k = self.nq + self.nv
-        out[k:k + 2] = data.xpos[self._tip, :2]
-        out[k + 2:k + 4] = data.xpos[self._target, :2]
+    def state_views(self, data):
+        return [data.qpos, data.qvel, data.xpos[self._tip, :2], data.xpos[self._target, :2]]
 
     def observe(self, state, tasks):
         nq, nv = self.nq, self.nv
