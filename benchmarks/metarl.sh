@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the Meta-RL figures of docs/results/metarl.md (MAML-TRPO, paper Sec. 5.1).
-# Usage: bash benchmarks/metarl.sh [budget|speed|full|walker|walker-smoke|walker-budget|fig3|report]...
+# Usage: bash benchmarks/metarl.sh [budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|report]...
 #   (default: budget speed report; the paper-budget steps are listed, not run by default)
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 # Each run uses one core; OMP/BLAS threads are pinned to 1.
@@ -25,6 +25,21 @@ for step in $steps; do
       done ;;
     speed)   # env steps/s: batched MjData sampler vs gymnasium's SyncVectorEnv; s per iteration
       python "$REPO/benchmarks/metarl_speed.py" --out metarl-speed.json ;;
+    iter-speed)  # s per ReacherPos meta-iteration (rollout, learner) and per 100-task meta-test:
+                 # ERM, 5 iterations, this tree; with BASE=<commit> also that commit's code first
+      speed_run() {  # $1: out folder, $2: source tree
+        echo "$1: $(uptime)"
+        PYTHONPATH=$2 pdts grid reacherpos --methods erm --seeds 0 --backend serial --quiet \
+          --set iterations=5 --set eval_every=5 --set validation_tasks=0 --out "$1"
+      }
+      folders=()
+      if [ -n "${BASE:-}" ]; then
+        base_src=$(mktemp -d)
+        git -C "$REPO" archive "$BASE" src | tar -x -C "$base_src"
+        speed_run "metarl-iter-speed-$BASE" "$base_src/src"; folders+=("metarl-iter-speed-$BASE")
+      fi
+      speed_run metarl-iter-speed "$REPO/src"; folders+=(metarl-iter-speed)
+      python "$REPO/benchmarks/metarl_speed.py" --runs "${folders[@]}" ;;
     full)    # the paper's budget: ReacherPos 250 iterations x 7 seeds (~25 core-h)
       pdts grid reacherpos --methods "${METHODS[@]}" --seeds 0 1 2 3 4 5 6 --out metarl-reacherpos \
         --resume ;;
@@ -49,7 +64,7 @@ for step in $steps; do
           python "$REPO/benchmarks/metarl_paired.py" "$d" > "$d/paired.md"
         fi
       done ;;
-    *) echo "unknown step $step (budget|speed|full|walker|walker-smoke|walker-budget|fig3|report)"
+    *) echo "unknown step $step (budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|report)"
        exit 2 ;;
   esac
 done

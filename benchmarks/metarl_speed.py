@@ -7,6 +7,10 @@ full horizon) stepped in lock-step with one batched policy forward per step, by
 then the seconds of one MAML-TRPO outer step on those trajectories. One thread.
 
     python benchmarks/metarl_speed.py [--envs pdts/ReacherPos-v0 ...] [--out speed.json]
+
+With `--runs DIR ...` it instead reads the `result.json` files under each DIR (short
+`pdts grid` runs, e.g. `bash benchmarks/metarl.sh iter-speed`) and prints the seconds per
+meta-iteration of the rollouts and of the learner, and per evaluation, as a Markdown table.
 """
 
 from __future__ import annotations
@@ -29,8 +33,15 @@ def main() -> None:
     parser.add_argument("--tasks", type=int, default=20)
     parser.add_argument("--trajectories", type=int, default=20)
     parser.add_argument("--out", default=None)
+    parser.add_argument("--runs", nargs="+", default=None,
+                        help="summarise the per-iteration timings of these run folders")
     args = parser.parse_args()
+    if args.runs:
+        summarise_runs(args.runs)
+        return
     torch.set_num_threads(1)
+    from pdts.metarl.memory import keep_freed_memory
+    keep_freed_memory()
     import gymnasium as gym
 
     from pdts.envs.metarl import FAMILIES
@@ -82,6 +93,24 @@ def main() -> None:
     if args.out:
         with open(args.out, "w") as handle:
             json.dump(info, handle, indent=1)
+
+
+def summarise_runs(folders: list[str]) -> None:
+    """One row per run: timing.{rollout,learner}_s / iterations, eval_s / evaluations."""
+    import glob
+
+    print("| runs | method | iterations | rollout s/it | learner s/it | s per evaluation |")
+    print("|---|---|---|---|---|---|")
+    for folder in folders:
+        for path in sorted(glob.glob(os.path.join(folder, "**", "result.json"), recursive=True)):
+            with open(path) as handle:
+                result = json.load(handle)
+            timing, iterations = result["timing"], result["budget"]
+            with open(os.path.join(os.path.dirname(path), "metrics.jsonl")) as handle:
+                evals = sum(1 for line in handle if json.loads(line).get("kind") == "eval")
+            print(f"| {folder} | {result['method']} | {iterations} | "
+                  f"{timing['rollout_s'] / iterations:.2f} | {timing['learner_s'] / iterations:.2f} | "
+                  f"{timing['eval_s'] / max(evals, 1):.1f} |")
 
 
 if __name__ == "__main__":

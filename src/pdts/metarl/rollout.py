@@ -1,17 +1,20 @@
-"""Batched trajectory sampling: all tasks x trajectories step in lock-step on bare MuJoCo data.
+"""Batched trajectory sampling: all tasks x trajectories step in lock-step in `mujoco.batch`.
 
 `BatchedSampler` keeps one `MjModel` per task slot (only families whose task changes the model
-need their own; the others share one) and one `MjData` per trajectory. Per env step it makes ONE
-batched policy forward for all `K x N` trajectories, then a Python loop does only `mj_step` and
-one copy of the family's state views (`TaskFamily.state_views`, kept per `MjData`) per
-trajectory; observations and rewards are computed for all trajectories at once by the family
-(the same code as the Gymnasium env). Speed against a gymnasium vector env
-of the same envs: `benchmarks/metarl_speed.py` (docs/results/metarl.md).
+need their own; the others share one) and a `mujoco.batch.Batch` of `K x N` simulations (one
+thread: a run gets one core). Per env step it makes ONE batched policy forward for all
+trajectories, writes their controls into the batch, and steps all of them in one call
+(`FRAME_SKIP` `mj_step`s each, in C: MuJoCo documents the batch as bit-identical to a loop over
+one `MjData` per simulation, and it is what this sampler did before, minus the Python loop over
+trajectories); observations and rewards are computed for all trajectories at once by the family
+(the same code as the Gymnasium env). Speed against a gymnasium vector env of the same envs:
+`benchmarks/metarl_speed.py` (docs/results/metarl.md).
 """
 
 from __future__ import annotations
 
 import mujoco
+import mujoco.batch
 import numpy as np
 import torch
 
@@ -38,8 +41,7 @@ class BatchedSampler:
         if not isinstance(self.horizon, int) or self.horizon < 1:
             raise InputDataError(f"`horizon` must be an integer >= 1; got {horizon!r}")
         self._models: list[mujoco.MjModel] = []
-        self._datas: list[mujoco.MjData] = []
-        self._views: list[tuple[np.ndarray, list[np.ndarray]]] = []  # (ctrl, state views)
+        self._batches: dict[int, tuple[mujoco.batch.Batch, dict[str, np.ndarray]]] = {}
         self.env_steps = 0
 
     def _model(self, k: int) -> mujoco.MjModel:
@@ -48,6 +50,15 @@ class BatchedSampler:
         while len(self._models) <= k:
             self._models.append(self.family.new_model())
         return self._models[k]
+
+    def _batch(self, m: int) -> tuple[mujoco.batch.Batch, dict[str, np.ndarray]]:
+        """The batch of `m` simulations and its bound fields (bound once: binding registers an
+        output the batch then copies after every call)."""
+        if m not in self._batches:
+            batch = mujoco.batch.Batch(self.family.model, m, nthread=1)
+            fields = {name: batch.bind(name) for name in ("ctrl", *self.family.BATCH_FIELDS)}
+            self._batches[m] = batch, fields
+        return self._batches[m]
 
     def sample(self, tasks: np.ndarray, params: Params, n_traj: int, *,
                rng: np.random.Generator, generator: torch.Generator,
@@ -70,17 +81,17 @@ class BatchedSampler:
         models = [self._model(k) for k in range(k_tasks)]
         for k, model in enumerate(models):
             fam.apply_task(model, tasks[k])
-        while len(self._datas) < m:
-            data = mujoco.MjData(fam.model)
-            self._datas.append(data)
-            self._views.append((data.ctrl, fam.state_views(data)))
-        datas, views = self._datas[:m], self._views[:m]
-        slot_model = [models[i // n] for i in range(m)]
+        batch, fields = self._batch(m)
+        if fam.has_mass:
+            batch.set_models([models[i // n] for i in range(m)])  # again: apply_task edited them
         slot_task = np.repeat(tasks, n, axis=0)                       # (M, d)
+        batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)  # mj_resetData of every simulation
+        qpos, qvel = fields["qpos"], fields["qvel"]
+        for i in range(m):  # one at a time: the reset noise keeps its order of draws
+            qpos[i], qvel[i] = fam.initial_state(tasks[i // n], rng)
+        batch.forward()
         before, after = np.zeros((m, fam.state_dim)), np.zeros((m, fam.state_dim))
-        for i in range(m):
-            fam.reset(slot_model[i], datas[i], tasks[i // n], rng)
-            fam.read(datas[i], before[i])
+        fam.read_batch(fields, before)
         obs = fam.observe(before, slot_task)
         out_obs = np.zeros((horizon, m, fam.OBS_DIM))
         out_act = np.zeros((horizon, m, fam.act_dim))
@@ -88,8 +99,7 @@ class BatchedSampler:
         mask = np.zeros((horizon, m))
         alive = np.ones(m, dtype=bool)
         policy = batched_forward if batched_params else forward
-        mj_step, frame_skip = mujoco.mj_step, fam.FRAME_SKIP
-        own_step = type(fam).step is not TaskFamily.step
+        ctrl = fields["ctrl"]
         for t in range(horizon):
             with torch.no_grad():
                 mean, std = policy(params, torch.as_tensor(obs.reshape(k_tasks, n, -1),
@@ -101,16 +111,9 @@ class BatchedSampler:
             out_obs[t], out_act[t] = obs, actions
             clipped = np.clip(actions, -1.0, 1.0)
             live = np.flatnonzero(alive)
-            if own_step:
-                for i in live:
-                    fam.step(slot_model[i], datas[i], clipped[i])
-                    np.concatenate(views[i][1], out=after[i])
-            else:  # `TaskFamily.step` inlined on the kept views (3 of ~50 us per env step)
-                for i in live:
-                    ctrl, state = views[i]
-                    ctrl[:] = clipped[i]
-                    mj_step(slot_model[i], datas[i], nstep=frame_skip)
-                    np.concatenate(state, out=after[i])
+            ctrl[:] = clipped
+            batch.step(None if live.size == m else live, nstep=fam.FRAME_SKIP)
+            fam.read_batch(fields, after)
             r, tr, done = fam.reward(before, after, clipped, slot_task)
             rewards[t, live], task_rewards[t, live], mask[t, live] = r[live], tr[live], 1.0
             self.env_steps += live.size

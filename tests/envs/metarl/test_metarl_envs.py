@@ -184,6 +184,52 @@ def test_batched_sampler_matches_the_gymnasium_env(env_id):
     assert sampler.env_steps == 15
 
 
+@pytest.mark.parametrize("env_id", ["pdts/ReacherPos-v0", "pdts/HalfCheetahMassVel-v0"])
+def test_batched_sampler_is_bit_identical_to_a_loop_over_mjdata(env_id):
+    """The sampler steps all trajectories in one `mujoco.batch` call; replaying its actions on
+    one `MjData` per trajectory (reset, `step`, `read` of the family) must give the very same
+    numbers, for several tasks and trajectories and per-task models."""
+    import mujoco
+
+    family = metarl.FAMILIES[env_id]()
+    k, n, horizon = 3, 2, 12
+    tasks = family.task_space.sample(k, np.random.default_rng(4))
+    params = init_policy(family.OBS_DIM, family.act_dim, (8,),
+                         generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    sampler = BatchedSampler(family, horizon=horizon)
+    for _ in range(2):  # the second call reuses the batch
+        episodes = sampler.sample(tasks, params, n, rng=np.random.default_rng(5),
+                                  generator=torch.Generator().manual_seed(6),
+                                  batched_params=False)
+    rng = np.random.default_rng(5)
+    models, datas = [], []
+    for i in range(k * n):
+        model = family.new_model()
+        family.apply_task(model, tasks[i // n])
+        data = mujoco.MjData(model)
+        family.reset(model, data, tasks[i // n], rng)
+        models.append(model)
+        datas.append(data)
+    state = np.zeros((k * n, family.state_dim))
+    for i in range(k * n):
+        family.read(datas[i], state[i])
+    slot_task = np.repeat(tasks, n, axis=0)
+    actions = episodes.actions.numpy()  # (K, T, N, a)
+    for t in range(horizon):
+        obs = family.observe(state, slot_task)
+        np.testing.assert_array_equal(episodes.obs[:, t].numpy().reshape(k * n, -1), obs)
+        act = np.clip(actions[:, t].reshape(k * n, -1), -1.0, 1.0)
+        after = np.zeros_like(state)
+        for i in range(k * n):
+            family.step(models[i], datas[i], act[i])
+            family.read(datas[i], after[i])
+        reward, task_reward, _ = family.reward(state, after, act, slot_task)
+        np.testing.assert_array_equal(episodes.rewards[:, t].numpy().reshape(-1), reward)
+        np.testing.assert_array_equal(episodes.task_rewards[:, t].numpy().reshape(-1),
+                                      task_reward)
+        state = after
+
+
 def test_batched_sampler_gives_each_task_its_own_model():
     family = metarl.FAMILIES["pdts/HalfCheetahMassVel-v0"]()
     sampler = BatchedSampler(family, horizon=5)

@@ -4,9 +4,10 @@ The same family object drives both the Gymnasium env (`pdts.envs.metarl.env.Meta
 model and data) and the batched sampler (`pdts.metarl.rollout`, one model per task and one data
 per trajectory), so the env a user checks with `check_env` is exactly the one MAML-TRPO trains on.
 
-The split keeps Python work per MuJoCo step to a minimum (one `mj_step` and one `read`): a
-family `read`s what it needs of a `MjData` into one row of a state array `S (M, state_dim)`;
-`observe` and `reward` then work on all `M` rows at once with NumPy.
+The split keeps Python work per MuJoCo step to a minimum: a family `read`s what it needs of a
+`MjData` into one row of a state array `S (M, state_dim)` (the batched sampler reads all rows
+at once from a `mujoco.batch.Batch`, `read_batch`); `observe` and `reward` then work on all `M`
+rows at once with NumPy.
 
 A family never owns the model it acts on: `apply_task`, `reset`, `read` take the model and data.
 Masses are scaled from the family's own copy of the compiled masses, so applying a task twice
@@ -42,6 +43,7 @@ class TaskFamily(ABC):
         task_space: the task prior's support (a `pdts.spaces.Box`).
         DEFAULT_TASK: the task before any is given.
         has_mass: whether the task changes the model (then each task needs its own model).
+        BATCH_FIELDS: the `MjData` fields `read_batch` needs.
     """
 
     XML: ClassVar[str]
@@ -51,6 +53,7 @@ class TaskFamily(ABC):
     task_space: ClassVar[Box]
     DEFAULT_TASK: ClassVar[tuple[float, ...]]
     has_mass: ClassVar[bool] = False
+    BATCH_FIELDS: ClassVar[tuple[str, ...]] = ("qpos", "qvel")
 
     def __init__(self) -> None:
         self.model = load_model(os.path.join(GYM_ASSETS, self.XML))
@@ -74,24 +77,34 @@ class TaskFamily(ABC):
         """Write the task's physical parameters into `model` (default: none)."""
 
     @abstractmethod
+    def initial_state(self, task: np.ndarray, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """`(qpos, qvel)` at the start of an episode of `task` (noise from `rng`)."""
+
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, task: np.ndarray,
               rng: np.random.Generator) -> None:
-        """Set the initial state of an episode (noise from `rng`)."""
+        """Set the initial state of an episode on one model and data."""
+        mujoco.mj_resetData(model, data)
+        set_state(model, data, *self.initial_state(task, rng))
 
     def state_views(self, data: mujoco.MjData) -> list[np.ndarray]:
-        """Views into `data` whose concatenation is a state row (`read`): `qpos`, `qvel`.
-
-        The batched sampler keeps these per `MjData` (they alias its memory, so they follow
-        every step): fetching `data.qpos` anew costs about as much as copying it.
-        """
+        """Views into `data` whose concatenation is a state row (`read`): `qpos`, `qvel`."""
         return [data.qpos, data.qvel]
 
     def read(self, data: mujoco.MjData, out: np.ndarray) -> None:
         """Copy what `observe` and `reward` need into the row `out (state_dim,)`."""
         np.concatenate(self.state_views(data), out=out)
 
+    def read_batch(self, fields: dict[str, np.ndarray], out: np.ndarray) -> None:
+        """`read` for every simulation of a `mujoco.batch.Batch` at once: `fields` are its
+        bound `(M, ...)` arrays of `BATCH_FIELDS`, `out` is `(M, state_dim)`."""
+        out[:, :self.nq] = fields["qpos"]
+        out[:, self.nq:self.nq + self.nv] = fields["qvel"]
+
     def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray) -> None:
-        """Apply `action` (already clipped to [-1, 1]) and advance one env step."""
+        """Apply `action` (already clipped to [-1, 1]) and advance one env step. The batched
+        sampler does the same for all trajectories at once (controls, then `FRAME_SKIP`
+        `mj_step`s in `mujoco.batch`), so a family must not change this."""
         data.ctrl[:] = action
         mujoco.mj_step(model, data, nstep=self.FRAME_SKIP)
 

@@ -24,7 +24,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
-from pdts.envs.metarl._family import TaskFamily, set_state
+from pdts.envs.metarl._family import TaskFamily
 from pdts.spaces import Box
 
 VELOCITY = (0.0, 2.0)
@@ -45,10 +45,9 @@ class _Locomotion(TaskFamily):
     def _noise(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
-    def reset(self, model, data, task, rng):
-        mujoco.mj_resetData(model, data)
+    def initial_state(self, task, rng):
         dq, dv = self._noise(rng)
-        set_state(model, data, self.init_qpos + dq, self.init_qvel + dv)
+        return self.init_qpos + dq, self.init_qvel + dv
 
     def observe(self, state, tasks):
         qvel = state[:, self.nq:]

@@ -17,10 +17,9 @@ As the authors' `ReacherPos-v0` on Gymnasium's v5 Reacher model:
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
-from pdts.envs.metarl._family import TaskFamily, set_state
+from pdts.envs.metarl._family import TaskFamily
 from pdts.spaces import Box
 
 GOAL = 0.2
@@ -34,6 +33,7 @@ class ReacherPosFamily(TaskFamily):
     OBS_DIM = 10
     task_space = Box([-GOAL, -GOAL], [GOAL, GOAL], names=["goal_x", "goal_y"])
     DEFAULT_TASK = (0.1, 0.1)
+    BATCH_FIELDS = ("qpos", "qvel", "xpos")
 
     def __init__(self) -> None:
         super().__init__()
@@ -44,16 +44,21 @@ class ReacherPosFamily(TaskFamily):
     def state_dim(self) -> int:
         return self.nq + self.nv + 4  # ... fingertip xy, target xy
 
-    def reset(self, model, data, task, rng):
-        mujoco.mj_resetData(model, data)
-        qpos = self.init_qpos + rng.uniform(-0.1, 0.1, size=model.nq)
+    def initial_state(self, task, rng):
+        qpos = self.init_qpos + rng.uniform(-0.1, 0.1, size=self.nq)
         qpos[-2:] = task
-        qvel = self.init_qvel + rng.uniform(-0.005, 0.005, size=model.nv)
+        qvel = self.init_qvel + rng.uniform(-0.005, 0.005, size=self.nv)
         qvel[-2:] = 0.0
-        set_state(model, data, qpos, qvel)
+        return qpos, qvel
 
     def state_views(self, data):
         return [data.qpos, data.qvel, data.xpos[self._tip, :2], data.xpos[self._target, :2]]
+
+    def read_batch(self, fields, out):
+        super().read_batch(fields, out)
+        k, xpos = self.nq + self.nv, fields["xpos"]
+        out[:, k:k + 2] = xpos[:, self._tip, :2]
+        out[:, k + 2:k + 4] = xpos[:, self._target, :2]
 
     def observe(self, state, tasks):
         nq, nv = self.nq, self.nv
