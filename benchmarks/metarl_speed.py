@@ -108,9 +108,9 @@ def summarise_runs(folders: list[str]) -> None:
             timing, iterations = result["timing"], result["budget"]
             with open(os.path.join(os.path.dirname(path), "metrics.jsonl")) as handle:
                 evals = sum(1 for line in handle if json.loads(line).get("kind") == "eval")
-            print(f"| {folder} | {result['method']} | {iterations} | "
-                  f"{timing['rollout_s'] / iterations:.2f} | {timing['learner_s'] / iterations:.2f} | "
-                  f"{timing['eval_s'] / max(evals, 1):.1f} |")
+            rollout, learner = timing["rollout_s"] / iterations, timing["learner_s"] / iterations
+            print(f"| {folder} | {result['method']} | {iterations} | {rollout:.2f} | "
+                  f"{learner:.2f} | {timing['eval_s'] / max(evals, 1):.1f} |")
 
 
 if __name__ == "__main__":
