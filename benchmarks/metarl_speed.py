@@ -4,7 +4,8 @@ For each env family: `K x N` trajectories of the MAML policy (20 tasks x 20 traj
 full horizon) stepped in lock-step with one batched policy forward per step, by
 (a) `pdts.metarl.rollout.BatchedSampler` (bare `MjData`, vectorised rewards) and
 (b) gymnasium's `SyncVectorEnv` over the same registered envs;
-then the seconds of one MAML-TRPO outer step on those trajectories. One thread.
+then the seconds of one MAML-TRPO outer step on those trajectories (after a warm-up step). One
+thread.
 
     python benchmarks/metarl_speed.py [--envs pdts/ReacherPos-v0 ...] [--out speed.json]
 
@@ -65,6 +66,7 @@ def main() -> None:
         learner = MAMLTRPO(params)
         adapted = learner.adapt(support)
         query = sampler.sample(tasks, adapted, n, rng=rng, generator=gen, batched_params=True)
+        MAMLTRPO(params).step(support, query)  # warm-up: the first step in a process is slower
         t0 = time.perf_counter()
         learner.step(support, query)
         step_s = time.perf_counter() - t0
