@@ -44,7 +44,7 @@ for step in $steps; do
              # (100 tasks) every 25 iterations (11 in all), no validation split; one process, so
              # every run imports the same code. Estimated wall time on one core (docs/results/
              # metarl.md, Speed): ~5.8 h quiet (old code f5e806a: ~7.8 h at this schedule, ~9.4 h
-             # at the default eval_every=10 with validation), ~9.3 h at load 5-6 as measured on
+             # at the default eval_every=10 with validation), ~9.4 h at load 5-6 as measured on
              # 2026-12-17. DRM runs ~1.3x an ERM run (twice the rollouts). 7 seeds: x 7/3.
       pdts grid reacherpos --methods "${METHODS[@]}" --seeds 0 1 2 --backend serial --quiet \
         --set eval_every=25 --set validation_tasks=0 --out metarl-reacherpos --resume ;;
