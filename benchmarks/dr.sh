@@ -3,7 +3,7 @@
 # Usage: bash benchmarks/dr.sh [STEP]...   (default: lunar report)
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-report
-#                                       lunar-learn pusher-learn ergo-learn
+#                                       pusher-erm ergo-erm lunar-learn pusher-learn ergo-learn
 #   report
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
@@ -48,15 +48,23 @@ for step in $steps; do
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
 from pdts.runs import RunDir
-print("| run | env steps | mean | cvar0.9 | worst task | std |")
-print("|---|---|---|---|---|---|")
+print("| run | env steps | mean | cvar0.9 | worst task | std | success |")
+print("|---|---|---|---|---|---|---|")
 for path in sorted(pathlib.Path(sys.argv[1]).rglob("config.json")):
     for r in RunDir(path.parent).read_metrics():
         if r["kind"] == "eval":
+            success = f"{r['test_success']:.2f}" if "test_success" in r else "-"
             print(f"| {path.parent.parent.name} | {r['iteration']} | {r['test_mean']:.1f} | "
-                  f"{r['test_cvar0.9']:.1f} | {r['test_min']:.1f} | {r['test_std']:.1f} |")
+                  f"{r['test_cvar0.9']:.1f} | {r['test_min']:.1f} | {r['test_std']:.1f} | "
+                  f"{success} |")
 PY
       ;;
+    pusher-erm|ergo-erm)  # does ERM learn Pusher / ErgoReacher at this schedule? 1 seed, 3e5
+      # steps, about 50 CPU min each; eval records carry test_success (puck on the goal disc /
+      # tip within 0.016 m at the episode's end)
+      bench=${step%-erm}; [ "$bench" = ergo ] && bench=ergoreacher
+      pdts grid "$bench" "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --tag "$bench" \
+        --out "$OUT/dr-erm-search" --resume ;;
     lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 20 CPU h (see dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
