@@ -8,11 +8,10 @@ from pdts.samplers.model_based import DEFAULT_GAMMA
 
 
 @pytest.mark.parametrize("name", ["pdts", "mpts+d"])
-def test_diversity_defaults_are_rank_scores_and_gamma_2(name):
+def test_diversity_defaults_are_rank_scores_min_distance_and_gamma_half(name):
     space = pdts.Box([0.0, 0.0], [1.0, 1.0])
     selector = pdts.make_sampler(name, space, batch_size=4, seed=0).selector
-    assert (selector.score_transform, selector.gamma, selector.objective) == (
-        "rank", DEFAULT_GAMMA, "sum")
+    assert (selector.score_transform, selector.gamma, selector.objective) == ("rank", 0.5, "min")
     ids = pdts.IndexedSpace(50, features=np.random.default_rng(0).random((50, 3)))
     assert pdts.make_sampler(name, ids, batch_size=4, seed=0).selector.gamma == DEFAULT_GAMMA
 
@@ -38,3 +37,24 @@ def test_default_pdts_picks_do_not_depend_on_the_label_scale():
         picks.append(sampler.sample())
     np.testing.assert_allclose(picks[0], picks[1])
     np.testing.assert_allclose(picks[0], picks[2])
+
+
+def test_default_selection_spreads_the_batch_over_a_hard_band_instead_of_its_ends():
+    # risk grows with x: the hard region is the band along x = 1. The default greedy covers the
+    # whole band; the sum-of-distances greedy (the old default) clusters at its two corners
+    gaps = {}
+    for objective, gamma in (("min", None), ("sum", 2.0)):
+        widest = []
+        for seed in range(10):
+            rng = np.random.default_rng(seed)
+            pool = rng.random((1024, 2))
+            scores = pool[:, 0] + 0.05 * rng.normal(size=1024)
+            sampler = pdts.make_sampler("pdts", pdts.Box([0.0, 0.0], [1.0, 1.0]), batch_size=16,
+                                        seed=0, objective=objective,
+                                        **({} if gamma is None else {"gamma": gamma}))
+            picks = sampler.selector(pool, pool, scores, 16)
+            y = np.sort(pool[picks, 1])
+            widest.append(float(np.diff(np.concatenate([[0.0], y, [1.0]])).max()))
+            assert np.median(pool[picks, 0]) > 0.9  # mostly hard tasks
+        gaps[objective] = np.mean(widest)
+    assert gaps["min"] < 0.2 < gaps["sum"]

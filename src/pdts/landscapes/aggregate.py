@@ -15,6 +15,7 @@ from typing import Any, Iterable
 import numpy as np
 
 REFERENCE = "erm"
+ROBUST = "drm"
 METRICS = ("cvar0.9", "cvar0.5", "mean", "picked_ratio", "trained_ratio", "top10_hit", "pcc",
            "ms_per_iteration", "evaluations")
 
@@ -114,9 +115,15 @@ def summary_lines(stats: dict[tuple, dict[str, tuple[float, float, int]]], famil
             mean_rel = float(np.mean([r for _, r, _ in rels]))
             worst = max(rels, key=lambda item: item[1])
             best = min(rels, key=lambda item: item[1])
-            lines.append(
-                f"- **{label}** @ {budget}: beats ERM on {beats}/{len(rels)} families "
-                f"({clear} by > 2 s.e.; {worse} worse by > 2 s.e.); mean {mean_rel:+.1f}% "
-                f"vs ERM; best {best[1]:+.1f}% ({best[0]}), worst {worst[1]:+.1f}% ({worst[0]})"
-            )
+            line = (f"- **{label}** @ {budget}: beats ERM on {beats}/{len(rels)} families "
+                    f"({clear} by > 2 s.e.; {worse} worse by > 2 s.e.); mean {mean_rel:+.1f}% "
+                    f"vs ERM; best {best[1]:+.1f}% ({best[0]}), worst {worst[1]:+.1f}% "
+                    f"({worst[0]})")
+            # DRM pays twice the evaluations: the bar a model-based sampler should still clear
+            pairs = [(stats[(f, mode, batch_size, budget, label)]["cvar0.9"][0],
+                      stats[(f, mode, batch_size, budget, ROBUST)]["cvar0.9"][0])
+                     for f, _, _ in rels if (f, mode, batch_size, budget, ROBUST) in stats]
+            if label != ROBUST and pairs:
+                line += f"; beats DRM on {sum(a < b for a, b in pairs)}/{len(pairs)}"
+            lines.append(line)
     return lines

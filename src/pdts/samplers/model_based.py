@@ -187,7 +187,13 @@ class MPTS(ModelBasedSampler):
                          selector=TopK(), **options)
 
 
-DEFAULT_GAMMA = 2.0
+# the default selection: min-distance greedy on the draw's ranks, gamma 0.5. The sum-of-distances
+# greedy with gamma 2 (the default until 2026-12-17) pinned batches to the box's corners and
+# edges, and on the 20000-iteration sinusoid ended worse than uniform sampling; gamma 1 did as
+# well there but gave up a third of the gain on the landscape suite (docs/results/sinusoid.md,
+# docs/results/landscapes.md)
+DEFAULT_GAMMA = 0.5
+DEFAULT_OBJECTIVE = "min"
 
 
 def is_featureless(space: TaskSpace) -> bool:
@@ -207,18 +213,21 @@ class PDTS(ModelBasedSampler):
     """Posterior and Diversity Synergized Task Sampling: one joint posterior draw scores a pool of
     `pool_ratio * B` candidates; the batch is the diversity-regularised greedy subset.
 
-    Defaults: pool 64 B; the authors' sinusoid greedy (sum of distances / (B(B-1)), scores
-    halved) with distances on the unit cube, on the draw's *ranks* in the pool
-    (`score_transform="rank"`) and gamma = 2, so the balance between "hard" and "diverse" is the
-    same for every risk model and label scale (docs/results/sinusoid.md, landscapes.md). Ids
-    without features get gamma = 0: they have no geometry. The authors' own selection is
-    `score_transform="none", gamma=1` (sinusoid, raw distances) or `objective="min"` (DR).
+    Defaults: pool 64 B; the min-distance greedy (the authors' DR rule: each pick maximises
+    half its score plus gamma times its distance to the nearest task already picked) with
+    distances on the unit cube, on the draw's *ranks* in the pool (`score_transform="rank"`) and
+    gamma = 0.5, so the balance between "hard" and "diverse" is the same for every risk model and
+    label scale (docs/results/sinusoid.md, landscapes.md). The nearest-pick distance spreads a
+    batch over the hard region instead of pinning it to its extremes, as the sum of distances
+    does. Ids without features get gamma = 0: they have no geometry. The authors' own
+    selections are `objective="sum", score_transform="none", gamma=1` with raw distances
+    (sinusoid) and `objective="min", score_transform="none"` (DR).
     """
 
     name = "pdts"
 
     def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None,
-                 gamma: float | None = None, objective: str = "sum",
+                 gamma: float | None = None, objective: str = DEFAULT_OBJECTIVE,
                  distance_coords: str = "unit", score_scale: float = 0.5,
                  top_fraction: float | None = None, score_transform: str = "rank",
                  pool_ratio: float = 64.0, **options: Any) -> None:
@@ -249,7 +258,7 @@ class MPTSPlusD(ModelBasedSampler):
 
     def __init__(self, space: TaskSpace, batch_size: int, *, seed: SeedLike = None,
                  gamma0: float = 1.0, gamma1: float = 3.0, num_samples: int = 20,
-                 gamma: float | None = None, objective: str = "sum",
+                 gamma: float | None = None, objective: str = DEFAULT_OBJECTIVE,
                  distance_coords: str = "unit", score_scale: float = 0.5,
                  top_fraction: float | None = None, score_transform: str = "rank",
                  pool_ratio: float = 64.0, **options: Any) -> None:
