@@ -199,7 +199,8 @@ def _write_report():
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    paths = _write_report()(args.dir, out=args.out, plots=not args.no_plots)
+    rename = dict(args.rename) if args.rename else None
+    paths = _write_report()(args.dir, out=args.out, plots=not args.no_plots, rename=rename)
     print(Path(paths["markdown"]).read_text())
     for name, path in paths.items():
         if name != "markdown":
@@ -264,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", default=None,
                         help="where to write report.md and plots (default DIR)")
     report.add_argument("--no-plots", action="store_true", help="tables only")
+    report.add_argument("--rename", nargs=2, action="append", metavar=("OLD", "NEW"),
+                        default=None, help="report runs labelled OLD as NEW (repeatable; "
+                        "merges runs of one configuration that ran under different labels)")
     report.set_defaults(func=cmd_report)
     return parser
 

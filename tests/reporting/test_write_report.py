@@ -76,3 +76,18 @@ def test_report_on_a_directory_without_results_is_a_clear_error(tmp_path):
         write_report(tmp_path)
     with pytest.raises(pdts.InputDataError, match="must be an existing directory"):
         write_report(tmp_path / "nowhere")
+
+
+def test_rename_merges_runs_of_one_configuration_made_under_two_labels(tmp_path):
+    # seeds 0-1 from a sweep, seed 2 from a later run with a tag: one configuration, one row
+    for seed, label in ((0, "pdts__gamma=1"), (1, "pdts__gamma=1"), (2, "pdts____gamma=1")):
+        final = eval_record("test", 10, 1.0 + seed, 3.0)
+        write_run(tmp_path, "toy-loss", label, seed, meta=LOSS_META, final=final,
+                  final_per_task=[1.0, 2.0])
+    rename = {"pdts__gamma=1": "pdts-g1", "pdts____gamma=1": "pdts-g1"}
+    text = Path(write_report(tmp_path, plots=False, rename=rename)["markdown"]).read_text()
+    assert "| pdts-g1 | 3 | **2.000 ± 0.577** |" in text and "gamma=1 |" not in text
+    before = Path(tmp_path / "toy-loss" / "pdts__gamma=1" / "seed0" / "result.json").read_text()
+    assert '"label": "pdts__gamma=1"' in before  # the run folders are untouched
+    with pytest.raises(pdts.errors.InputDataError, match="`rename` labels must name runs"):
+        write_report(tmp_path, plots=False, rename={"nope": "x"})

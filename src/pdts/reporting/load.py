@@ -9,10 +9,11 @@ stays in the tables.
 
 from __future__ import annotations
 
+
 import json
 import sys
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,11 @@ class Run:
     @property
     def label(self) -> str:
         return str(self.result.get("label") or self.config.get("label") or self.method)
+
+
+def relabel(run: Run, label: str) -> Run:
+    """`run` reported under `label` (its files are untouched)."""
+    return replace(run, result={**run.result, "label": label})
 
 
 def load_runs(root: str | Path) -> list[Run]:

@@ -8,20 +8,24 @@ from pdts.errors import InputDataError
 from pdts.reporting.aggregate import (
     BOOTSTRAP_SEED, CONFIDENCE, RESAMPLES, check_groups, group_runs,
 )
-from pdts.reporting.load import load_runs, pending
+from pdts.reporting.load import load_runs, pending, relabel
 from pdts.reporting.markdown import render
 from pdts.runs import atomic_write_bytes
 
 
 def write_report(root: str | Path, *, out: str | Path | None = None, plots: bool = True,
                  resamples: int = RESAMPLES, confidence: float = CONFIDENCE,
-                 seed: int = BOOTSTRAP_SEED) -> dict[str, str]:
+                 seed: int = BOOTSTRAP_SEED, rename: dict[str, str] | None = None
+                 ) -> dict[str, str]:
     """Write `report.md` (and PNG plots) for the runs below `root`; returns the written paths.
 
     Args:
         out: where to write (default `root`).
         plots: also write the figures (needs matplotlib).
         resamples, confidence, seed: of the bootstrap intervals in the tables.
+        rename: label -> label to report it under (runs of one configuration made under
+            different labels, e.g. by a sweep and by a later `--tag`, become one row). The run
+            folders are not changed.
 
     Raises:
         InputDataError: if `root` holds no finished run, or a run's config/result is damaged.
@@ -32,6 +36,12 @@ def write_report(root: str | Path, *, out: str | Path | None = None, plots: bool
     """
     root = Path(root)
     runs = load_runs(root)
+    if rename:
+        unknown = sorted(set(rename) - {r.label for r in runs})
+        if unknown:
+            raise InputDataError(f"`rename` labels must name runs under {root}; got unknown "
+                                 f"{unknown}")
+        runs = [relabel(r, rename[r.label]) if r.label in rename else r for r in runs]
     if not runs:
         raise InputDataError(
             f"`dir` must contain finished runs (result.json); found none in {root}")
