@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Regenerates every sinusoid figure in docs/results/sinusoid.md (2-core machine: about 1 h).
-# Usage: bash benchmarks/sinusoid.sh [main|gamma|gamma-full|pool|report]...   (default: all, in order)
+# Regenerates every sinusoid figure in docs/results/sinusoid.md (2-core machine: about 1 h, plus about 2 h for defaults-full).
+# Usage: bash benchmarks/sinusoid.sh [main|gamma|gamma-full|pool|defaults|defaults-full|report]...
+#   (default: all, in order)
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
 OUT=${OUT:-runs}
 # the numbers in docs/results were made with the authors' sampler settings on our protocol
 PRESET=(--preset paper-methods)
-steps=${*:-main gamma gamma-full pool defaults report}
+steps=${*:-main gamma gamma-full pool defaults defaults-full report}
 for step in $steps; do
   case $step in
     main)   # full protocol: 7 methods x 5 seeds x 20000 iterations
@@ -27,8 +28,17 @@ for step in $steps; do
         --out "$OUT/sinusoid-defaults-5000" --resume
       pdts grid sinusoid --methods pdts --seeds 0 1 --set iterations=2000 score_transform=rank \
         --sweep gamma=1,2,4,10,25 --out "$OUT/sinusoid-rank" --resume ;;
+    defaults-full)  # the library defaults at the full protocol (20000 iterations, 5 seeds), and
+                    # the two selections they were compared with (docs/results/sinusoid.md)
+      pdts grid sinusoid --methods pdts --seeds 0 1 2 3 4 --out "$OUT/sinusoid-defaults-main" --resume
+      pdts grid sinusoid --methods pdts --seeds 0 1 2 3 4 --set objective=min --set gamma=1 \
+        --out "$OUT/sinusoid-defaults-min1" --resume
+      pdts grid sinusoid --methods pdts --seeds 0 1 2 --set objective=sum --set gamma=2 \
+        --out "$OUT/sinusoid-defaults-sum2" --resume ;;
     report)
-      for d in main gamma gamma-full pool defaults-5000 rank; do pdts report "$OUT/sinusoid-$d" > /dev/null; done ;;
-    *) echo "unknown step $step (main|gamma|gamma-full|pool|defaults|report)"; exit 2 ;;
+      for d in main gamma gamma-full pool defaults-5000 rank defaults-main defaults-min1 defaults-sum2; do
+        if [ -d "$OUT/sinusoid-$d" ]; then pdts report "$OUT/sinusoid-$d" > /dev/null; fi
+      done ;;
+    *) echo "unknown step $step (main|gamma|gamma-full|pool|defaults|defaults-full|report)"; exit 2 ;;
   esac
 done
