@@ -120,11 +120,13 @@ def test_report_uses_the_reporting_package(tmp_path, monkeypatch, capsys):
 
     calls = []
 
-    def fake(directory, *, out=None, plots=True):
-        calls.append((directory, out, plots))
+    def fake(directory, *, out=None, plots=True, rename=None):
+        calls.append((directory, out, plots, rename))
         (tmp_path / "report.md").write_text("| table |\n")
         return {"markdown": str(tmp_path / "report.md")}
 
     monkeypatch.setattr(pdts.reporting, "write_report", fake)
     assert main(["report", str(tmp_path), "--no-plots"]) == 0
-    assert calls == [(str(tmp_path), None, False)] and "| table |" in capsys.readouterr().out
+    assert calls == [(str(tmp_path), None, False, None)] and "| table |" in capsys.readouterr().out
+    assert main(["report", str(tmp_path), "--rename", "a__x=1", "a", "--rename", "b", "a"]) == 0
+    assert calls[-1][3] == {"a__x=1": "a", "b": "a"}
