@@ -2,7 +2,7 @@
 # Regenerates the DR figures in docs/results/dr.md.
 # Usage: bash benchmarks/dr.sh [STEP]...   (default: lunar report)
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
-#   issue 11 (1 update per transition): td3-speed erm-search erm-search-report
+#   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-report
 #                                       pusher-erm ergo-erm lunar-learn pusher-learn ergo-learn
 #   report
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
@@ -44,6 +44,13 @@ for step in $steps; do
         --out "$OUT/dr-erm-search" --resume
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --tag b128 \
         --out "$OUT/dr-erm-search" --resume ;;
+    erm-search-next)  # not run yet: the candidates after erm-search (64-64 hovered to 3e5, dr.md);
+      # gamma 0.98 makes hovering costlier (rl-baselines3-zoo's TD3 LunarLanderContinuous uses it
+      # with 400-300 networks); about 25 CPU min (64-64) and 90 CPU min (400-300) per 3e5 steps
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
+        --tag c64-g098 --out "$OUT/dr-erm-search" --resume
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[400,300]' --set td3.gamma=0.98 \
+        --set td3.learning_starts=10000 --tag d400-g098 --out "$OUT/dr-erm-search" --resume ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
