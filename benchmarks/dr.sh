@@ -37,9 +37,9 @@ for step in $steps; do
     pusher)
       pdts grid pusher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds 0 1 2 "${BUDGET[@]}" \
         --out "$OUT/dr-pusher" --resume ;;
-    td3-speed)  # about 15 min under load (1000 updates per configuration)
+    td3-speed)  # 18 min wall, 10 CPU min at a load of 6 (1000 updates per configuration)
       python benchmarks/td3_speed.py --updates 1000 ;;
-    erm-search)  # 2 x 3e5 steps; about 45 CPU min (64-64) and 60 CPU min (128-128) per run
+    erm-search)  # 2 x 3e5 steps: 25 CPU min (64-64, measured) and about 55 (128-128) per run
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[64,64]' --tag a64 \
         --out "$OUT/dr-erm-search" --resume
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --tag b128 \
@@ -67,20 +67,20 @@ for path in sorted(pathlib.Path(sys.argv[1]).rglob("config.json")):
 PY
       ;;
     pusher-erm|ergo-erm)  # does ERM learn Pusher / ErgoReacher at this schedule? 1 seed, 3e5
-      # steps, about 50 CPU min each; eval records carry test_success (puck on the goal disc /
+      # steps, about 25 CPU min each; eval records carry test_success (puck on the goal disc /
       # tip within 0.016 m at the episode's end)
       bench=${step%-erm}; [ "$bench" = ergo ] && bench=ergoreacher
       pdts grid "$bench" "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --tag "$bench" \
         --out "$OUT/dr-erm-search" --resume ;;
-    lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 20 CPU h (see dr.md)
+    lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 10.5 CPU h (dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
         --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-lunar-learn" --resume ;;
-    pusher-learn)  # 25 runs x 3e5 steps: about 18 CPU h
+    pusher-learn)  # 25 runs x 3e5 steps: about 10 CPU h (assumed as LunarLander's)
       pdts grid pusher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$PUSHER_LEARN_STEPS" \
         --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-pusher-learn" --resume ;;
-    ergo-learn)  # 25 runs x 3e5 steps: about 18 CPU h
+    ergo-learn)  # 25 runs x 3e5 steps: about 10 CPU h (assumed as LunarLander's)
       pdts grid ergoreacher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$ERGO_LEARN_STEPS" \
         --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-ergo-learn" --resume ;;
