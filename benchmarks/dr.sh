@@ -14,8 +14,9 @@ OUT=${OUT:-runs}
 PRESET=(--preset paper-methods)  # the authors' sampler settings on our protocol
 BUDGET=(--set total_steps=300000 --set eval_every_steps=100000 --set eval_episodes=2)
 # Issue 11: one TD3 update per transition (gradient_steps = n_envs = 10, train_freq 1), Adam 1e-3,
-# the rest of TD3 as above; one schedule for every method. `LEARN_NET` is the width the ERM search
-# (erm-search) chose; the budgets are environment steps per run.
+# the rest of TD3 as above; one schedule for every method. `LEARN_NET` is provisional: the cheapest
+# width measured (64-64 did not land in 3e5 steps, docs/results/dr.md; set it to the first
+# erm-search-next candidate that does); the budgets are environment steps per run.
 LEARN=(--set td3.gradient_steps=10 --set td3.learning_rate=0.001)
 LEARN_NET=${LEARN_NET:-[64,64]}
 LUNAR_LEARN_STEPS=${LUNAR_LEARN_STEPS:-300000}
