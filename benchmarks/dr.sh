@@ -45,13 +45,14 @@ for step in $steps; do
         --out "$OUT/dr-erm-search" --resume
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --tag b128 \
         --out "$OUT/dr-erm-search" --resume ;;
-    erm-search-next)  # not run yet: the candidates after erm-search (64-64 hovered to 3e5, dr.md);
-      # gamma 0.98 makes hovering costlier (rl-baselines3-zoo's TD3 LunarLanderContinuous uses it
-      # with 400-300 networks); about 25 CPU min (64-64) and 90 CPU min (400-300) per 3e5 steps
+    erm-search-next)  # not run yet: the candidates after erm-search (64-64 hovered to 3e5, dr.md):
+      # gamma 0.98 (a shorter horizon makes hovering less attractive; our guess, untested), and
+      # rl-baselines3-zoo's TD3 LunarLanderContinuous networks (SB3's TD3 defaults 400-300, Adam
+      # 1e-3; 3e5 steps, batch 256, 1000 learning starts there too); about 25 and 80 CPU min
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
         --tag c64-g098 --out "$OUT/dr-erm-search" --resume
-      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[400,300]' --set td3.gamma=0.98 \
-        --set td3.learning_starts=10000 --tag d400-g098 --out "$OUT/dr-erm-search" --resume ;;
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[400,300]' --tag d400 \
+        --out "$OUT/dr-erm-search" --resume ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
