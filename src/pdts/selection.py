@@ -200,7 +200,8 @@ def _contenders(points: np.ndarray, base: np.ndarray, k: int, weight: float,
     batch inside the pool's bounding box), and some candidate among the `k` best by score is
     still unpicked in every round with a value >= the k-th best score, so a candidate with
     `score + reach` below that never wins. The greedy over the contenders, in their original
-    order, makes the same picks (for rank scores and gamma 2 about a third of the pool)."""
+    order, makes the same picks (for rank scores and the sum greedy at gamma 2, about a third of
+    the pool survives)."""
     n = points.shape[0]
     if k >= n:
         return None
