@@ -31,12 +31,13 @@ for step in $steps; do
     defaults-full)  # the library defaults at the full protocol (20000 iterations, 5 seeds), and
                     # the two selections they were compared with (docs/results/sinusoid.md)
       pdts grid sinusoid --methods pdts --seeds 0 1 2 3 4 --out "$OUT/sinusoid-defaults-main" --resume
+      pdts grid sinusoid --methods mpts --seeds 0 1 2 3 4 --out "$OUT/sinusoid-mpts-default" --resume
       pdts grid sinusoid --methods pdts --seeds 0 1 2 3 4 --set objective=min --set gamma=1 \
         --out "$OUT/sinusoid-defaults-min1" --resume
       pdts grid sinusoid --methods pdts --seeds 0 1 2 --set objective=sum --set gamma=2 \
         --out "$OUT/sinusoid-defaults-sum2" --resume ;;
     report)
-      for d in main gamma gamma-full pool defaults-5000 rank defaults-main defaults-min1 defaults-sum2; do
+      for d in main gamma gamma-full pool defaults-5000 rank defaults-main mpts-default defaults-min1 defaults-sum2; do
         if [ -d "$OUT/sinusoid-$d" ]; then pdts report "$OUT/sinusoid-$d" > /dev/null; fi
       done ;;
     *) echo "unknown step $step (main|gamma|gamma-full|pool|defaults|defaults-full|report)"; exit 2 ;;
