@@ -239,3 +239,9 @@ def test_large_pool_rank_shortcut_handles_tied_scores():
     again = pdts.select_diverse(points, scores, 16, 2.0, score_transform="rank")
     np.testing.assert_array_equal(picks, again)
     assert scores[picks].min() >= np.quantile(scores, 0.5)
+
+
+@pytest.mark.parametrize("bounds", [(0.0,), (1.0, 0.0), ([0.0, 0.0, 0.0], 1.0), "unit"])
+def test_bad_bounds_are_rejected_by_name(bounds):
+    with pytest.raises(pdts.errors.InputDataError, match="`bounds` must"):
+        pdts.select_diverse(np.zeros((5, 2)), np.arange(5.0), 2, 1.0, bounds=bounds)

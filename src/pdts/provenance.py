@@ -38,11 +38,14 @@ def _git(*args: str) -> str | None:
 @lru_cache(maxsize=1)
 def provenance() -> dict[str, Any]:
     """`{"pdts", "commit", "dirty", "python", "platform", "libraries"}`; `commit` and `dirty`
-    are None outside a git checkout; `dirty` says whether tracked files under the package
+    are None unless the package is part of a git checkout; `dirty` says whether tracked files under the package
     differed from that commit. Computed once per process."""
     from pdts import __version__
 
-    commit = _git("rev-parse", "HEAD")
+    # the package must be tracked by the checkout git finds: an installed copy inside some other
+    # repository (a virtualenv in a user's project) would otherwise report that project's commit
+    tracked = _git("ls-files", "--error-unmatch", Path(__file__).name) is not None
+    commit = _git("rev-parse", "HEAD") if tracked else None
     dirty = None
     if commit is not None:
         status = _git("status", "--porcelain", "--untracked-files=no", "--", ".")

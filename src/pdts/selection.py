@@ -189,8 +189,13 @@ def _box(points: np.ndarray, bounds: tuple[Any, Any] | None) -> tuple[np.ndarray
     if bounds is None:
         return points.min(axis=0), points.max(axis=0)
     d = points.shape[1]
-    low, high = (np.broadcast_to(as_float_array(b, "bounds"), (d,)) for b in bounds)
-    return low, high
+    if not isinstance(bounds, (tuple, list)) or len(bounds) != 2:
+        raise InputDataError(f"`bounds` must be None or a pair (low, high); got {bounds!r}")
+    low, high = (as_float_array(b, "bounds") for b in bounds)
+    if low.shape not in ((), (d,)) or high.shape not in ((), (d,)) or np.any(low > high):
+        raise InputDataError(f"`bounds` must be (low, high) with low <= high, each a number or "
+                             f"{d} numbers; got {bounds!r}")
+    return np.broadcast_to(low, (d,)), np.broadcast_to(high, (d,))
 
 
 def _contenders(points: np.ndarray, base: np.ndarray, k: int, weight: float,

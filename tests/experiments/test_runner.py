@@ -204,3 +204,14 @@ def test_result_names_the_code_and_the_resolved_sampler(tmp_path):
     on_disk = json.loads((tmp_path / "result.json").read_text())
     assert on_disk["sampler"] == result["sampler"] and on_disk["provenance"] == prov
     assert "sampler" not in _run(tmp_path / "plain")[1]  # optional
+
+
+def test_provenance_names_no_commit_for_a_package_outside_its_own_checkout(monkeypatch):
+    import pdts.provenance as prov
+
+    prov.provenance.cache_clear()
+    monkeypatch.setattr(prov, "_git", lambda *args: None if args[0] == "ls-files" else "f" * 40)
+    try:
+        assert prov.provenance()["commit"] is None and prov.provenance()["dirty"] is None
+    finally:
+        prov.provenance.cache_clear()

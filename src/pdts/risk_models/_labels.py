@@ -29,9 +29,8 @@ def winsorise(values: np.ndarray, weights: np.ndarray, clip: float,
     return clipped, mean, std
 
 
-
 def merge_moments(moments: np.ndarray, values: np.ndarray, weights: np.ndarray | None = None
-           ) -> np.ndarray:
+                  ) -> np.ndarray:
     """Weighted (weight, mean, M2) after adding `values` (weight 1 each by default; Chan et
     al.'s parallel update)."""
     weight, mean, m2 = moments
