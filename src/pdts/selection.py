@@ -191,6 +191,8 @@ def _box(points: np.ndarray, bounds: tuple[Any, Any] | None) -> tuple[np.ndarray
     d = points.shape[1]
     if not isinstance(bounds, (tuple, list)) or len(bounds) != 2:
         raise InputDataError(f"`bounds` must be None or a pair (low, high); got {bounds!r}")
+    if all(type(b) is float and math.isfinite(b) for b in bounds) and bounds[0] <= bounds[1]:
+        return np.full(d, bounds[0]), np.full(d, bounds[1])  # Diverse's unit cube, every step
     low, high = (as_float_array(b, "bounds") for b in bounds)
     if low.shape not in ((), (d,)) or high.shape not in ((), (d,)) or np.any(low > high):
         raise InputDataError(f"`bounds` must be (low, high) with low <= high, each a number or "
