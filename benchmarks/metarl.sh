@@ -41,13 +41,15 @@ for step in $steps; do
       speed_run metarl-iter-speed "$REPO/src"; folders+=(metarl-iter-speed)
       python "$REPO/benchmarks/metarl_speed.py" --runs "${folders[@]}" ;;
     full)    # the paper's budget, ReacherPos: 250 iterations x 5 methods x 3 seeds, the meta-test
-             # (100 tasks) every 25 iterations (11 in all), no validation split; one process, so
-             # every run imports the same code. Estimated wall time on one core (docs/results/
+             # (100 tasks) every 25 iterations (11 in all), no validation split; one process per seed. Estimated wall time on one core (docs/results/
              # metarl.md, Speed): ~5.8 h quiet (old code f5e806a: ~7.8 h at this schedule, ~9.4 h
              # at the default eval_every=10 with validation), ~9.4 h at load 5-6 as measured on
              # 2026-12-17. DRM runs ~1.3x an ERM run (twice the rollouts). 7 seeds: x 7/3.
-      pdts grid reacherpos --methods "${METHODS[@]}" --seeds 0 1 2 --backend serial --quiet \
-        --set eval_every=25 --set validation_tasks=0 --out metarl-reacherpos --resume ;;
+      # seeds in turn, so that an interrupted grid leaves whole seeds behind
+      for seed in 0 1 2; do
+        pdts grid reacherpos --methods "${METHODS[@]}" --seeds $seed --backend serial --quiet \
+          --set eval_every=25 --set validation_tasks=0 --out metarl-reacherpos --resume
+      done ;;
     walker)  # the paper's budget: Walker2dVel 500 iterations x 7 seeds (~200 core-h)
       pdts grid walker2dvel --methods "${METHODS[@]}" --seeds 0 1 2 3 4 5 6 --set iterations=500 \
         --out metarl-walker2dvel --resume ;;
