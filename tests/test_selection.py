@@ -245,3 +245,37 @@ def test_large_pool_rank_shortcut_handles_tied_scores():
 def test_bad_bounds_are_rejected_by_name(bounds):
     with pytest.raises(pdts.errors.InputDataError, match="`bounds` must"):
         pdts.select_diverse(np.zeros((5, 2)), np.arange(5.0), 2, 1.0, bounds=bounds)
+
+
+@pytest.mark.parametrize("objective", ["min", "sum"])
+def test_blocked_greedy_picks_as_one_pass_over_the_pool(objective, monkeypatch):
+    # blocks of 7 candidates: the next pick is found block by block, ties to the first maximum
+    import pdts.selection as selection
+    rng = np.random.default_rng(5)
+    points = rng.random((50, 2))
+    scores = np.round(rng.normal(size=50), 1)  # ties across block boundaries
+    whole = pdts.select_diverse(points, scores, 12, 0.3, objective=objective)
+    monkeypatch.setattr(selection, "_BLOCK", 7)
+    np.testing.assert_array_equal(
+        pdts.select_diverse(points, scores, 12, 0.3, objective=objective), whole)
+    np.testing.assert_array_equal(
+        whole, reference_select_diverse(points, scores, 12, 0.3, objective=objective))
+
+
+def test_large_pool_min_greedy_matches_the_float64_greedy():
+    # float32, per-dimension products and |.| for rounding negatives: the same picks as the
+    # float64 path on the same candidates (distinct random points: no near-ties)
+    from pdts.selection import LARGE_POOL, _greedy_min
+    rng = np.random.default_rng(2)
+    points, scores = rng.random((LARGE_POOL, 8)), rng.random(LARGE_POOL)
+    picks = pdts.select_diverse(points, scores, 24, 0.5, objective="min", score_scale=1.0)
+    np.testing.assert_array_equal(picks, _greedy_min(points, scores, 24, 0.5))
+    assert len(set(picks.tolist())) == 24
+
+
+def test_min_greedy_keeps_duplicated_points_out_once_picked():
+    points = np.repeat(np.random.default_rng(0).random((4, 2)), 3, axis=0)  # each point 3 times
+    scores = np.arange(12.0)
+    picks = pdts.select_diverse(points, scores, 12, 10.0, objective="min")
+    assert sorted(picks.tolist()) == list(range(12))
+    assert set(picks[:4] // 3) == {0, 1, 2, 3}  # the spread comes first

@@ -17,7 +17,8 @@
 - ``objective="sum_squared"`` (the paper's Eq. 5): like "sum" with squared distances. Squared
   Euclidean distance is not a metric, so no approximation bound is claimed.
 
-Running per-candidate sums/minima make every round O(n d): O(k n d) time, O(n d) memory.
+Running per-candidate sums (or values, for "min") make every round O(n d): O(k n d) time,
+O(n d) memory.
 """
 
 from __future__ import annotations
@@ -67,6 +68,11 @@ def transform_scores(scores: Any, transform: str) -> np.ndarray:
     """
     scores = as_float_array(scores, "scores", ndim=1)
     check_choice(transform, "transform", TRANSFORMS)
+    return _transform(scores, transform)
+
+
+def _transform(scores: np.ndarray, transform: str) -> np.ndarray:
+    """`transform_scores` for validated arguments."""
     if transform == "none":
         return scores
     if transform == "rank":
@@ -144,7 +150,7 @@ def select_diverse(
         kept, base, points32 = _ranked_contenders(points, scores, k, weight, objective,
                                                   score_scale, low, high)
     if base is None:
-        scores = transform_scores(scores, score_transform)
+        scores = _transform(scores, score_transform)
         kept = _contenders(points, score_scale * scores, k, weight, objective, low, high)
         if kept is not None:
             scores = scores[kept]
@@ -152,13 +158,22 @@ def select_diverse(
         points = np.ascontiguousarray(points if kept is None else points[kept], dtype=dtype)
     else:
         points = points32
-    n = points.shape[0]
     base = base.astype(dtype, copy=False)
-    weight = dtype(weight)
+    if objective == "min":
+        chosen = _greedy_min(points, base, k, dtype(weight))
+    else:
+        chosen = _greedy_sum(points, base, k, dtype(weight), squared=objective == "sum_squared")
+    return chosen if kept is None else kept[chosen]
+
+
+def _greedy_sum(points: np.ndarray, base: np.ndarray, k: int, weight: Any, *, squared: bool
+                ) -> np.ndarray:
+    """The "sum"/"sum_squared" greedy: running per-candidate sums of distances to the picks."""
+    n, dtype = points.shape[0], points.dtype.type
     # squared distances from the newest pick via |x|^2 - 2 x.p + |p|^2: one mat-vec per round
     # instead of an n x d difference array (about 3x faster for large pools)
     sq_norms = np.einsum("nd,nd->n", points, points)
-    diversity = np.zeros(n, dtype) if objective != "min" else np.full(n, np.inf, dtype)
+    diversity = np.zeros(n, dtype)
     value, dist = np.empty(n, dtype), np.empty(n, dtype)
     chosen = np.empty(k, dtype=np.int64)
     for t in range(k):
@@ -176,13 +191,72 @@ def select_diverse(
             dist += sq_norms
             dist += sq_norms[pick]
             np.maximum(dist, dtype(0.0), out=dist)  # rounding can dip just below 0
-            if objective == "sum_squared":
-                diversity += dist
-            elif objective == "sum":
-                diversity += np.sqrt(dist, out=dist)
+            diversity += dist if squared else np.sqrt(dist, out=dist)
+    return chosen
+
+
+#: candidates per block of the "min" greedy: a block's arrays stay in cache through a round's
+#: half-dozen passes, instead of each pass streaming the whole pool from memory
+_BLOCK = 16384
+
+
+def _greedy_min(points: np.ndarray, base: np.ndarray, k: int, weight: Any) -> np.ndarray:
+    """The "min" greedy. A candidate's value is `base + weight * min_j d_j` =
+    `min_j (base + weight * d_j)` (rounding is monotone, so the two agree exactly in floating
+    point): each round folds the newest pick's term into the running values with one
+    `minimum`, block by block, and finds the next pick in the same pass.
+
+    Float32 pools (`LARGE_POOL` or more) are read one dimension at a time (`p @ X^T` streams
+    contiguous columns: 3x faster than per-row dot products at d = 8) and take `|.|` instead of
+    clipping rounding negatives to 0 (NaN-aware `maximum` costs 5x more; both are within the
+    formula's own float32 error). Float64 pools keep the row products and the clipping, so that
+    their picks stay bit-identical to earlier releases.
+    """
+    n, dtype = points.shape[0], points.dtype.type
+    large = dtype is np.float32
+    sq_norms = np.einsum("nd,nd->n", points, points)
+    # -2 x, so each round's product is -2 x.p directly: scaling by 2 is exact in binary
+    # floating point, so the distances round exactly as |x|^2 - 2 x.p + |p|^2 computed in turn
+    cols = np.ascontiguousarray(-2.0 * points.T, dtype=dtype) if large else None
+    rows = None if large else -2.0 * points
+    chosen = np.empty(k, dtype=np.int64)
+    pick = int(np.argmax(base))
+    value = np.full(n, np.inf, dtype)  # no pick has a distance term yet
+    size = min(n, _BLOCK)
+    dist = np.empty(size, dtype)
+    # the views each round works on, sliced once: (offset, products source, |x|^2, base, value,
+    # distance buffer)
+    blocks = [(start, cols[:, start:start + size] if large else rows[start:start + size],
+               sq_norms[start:start + size], base[start:start + size],
+               value[start:start + size], dist[:min(size, n - start)])
+              for start in range(0, n, size)]
+    zero, minus_inf = dtype(0.0), -np.inf
+    for t in range(k):
+        chosen[t] = pick
+        if t + 1 == k:
+            break
+        value[pick] = minus_inf  # min(-inf, .) keeps it out of every later round
+        p, p_sq = points[pick], sq_norms[pick]
+        best = minus_inf
+        for start, source, sq, b, v, d in blocks:
+            if large:
+                np.matmul(p, source, out=d)
             else:
-                np.minimum(diversity, np.sqrt(dist, out=dist), out=diversity)
-    return chosen if kept is None else kept[chosen]
+                np.matmul(source, p, out=d)
+            d += sq
+            d += p_sq
+            if large:
+                np.abs(d, out=d)
+            else:
+                np.maximum(d, zero, out=d)  # rounding can dip just below 0
+            np.sqrt(d, out=d)
+            d *= weight
+            d += b
+            np.minimum(v, d, out=v)
+            i = int(v.argmax())
+            if v[i] > best:  # strict: the first maximum wins, as np.argmax over the pool
+                best, pick = v[i], start + i
+    return chosen
 
 
 def _box(points: np.ndarray, bounds: tuple[Any, Any] | None) -> tuple[np.ndarray, np.ndarray]:
@@ -217,6 +291,8 @@ def _contenders(points: np.ndarray, base: np.ndarray, k: int, weight: float,
     reach = weight * {"sum": (k - 1) * math.sqrt(diam2), "sum_squared": (k - 1) * diam2,
                       "min": math.sqrt(diam2)}[objective]
     reach = reach * (1 + 1e-5) + 1e-12  # above any rounding of the distances
+    if base.max() - base.min() <= reach:  # the whole score range is within reach: no cut
+        return None
     kth = np.partition(base, n - k)[n - k]
     keep = base + reach >= kth
     return None if keep.all() else np.flatnonzero(keep)
