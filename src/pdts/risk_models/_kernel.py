@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_factor, cho_solve, lapack
 
 # priors (log scale): lengthscale ~ LN(log 0.3, 1); noise var ~ LN(log 0.05, 2);
 # output scale ~ LN(0, 1). Wide enough that the data decide, firm enough for 10 points.
@@ -58,8 +58,8 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
 
     `noise_scale` (per point, >= 1) inflates the noise of older points (recency weighting).
     Adam on log-parameters with the closed-form gradient
-    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2` (NumPy/SciPy: torch's CPU
-    Cholesky and its backward are ~30x slower at this size).
+    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2` (NumPy and LAPACK directly:
+    torch's CPU Cholesky and its backward are ~30x slower at this size).
     """
     n, d = x.shape
     scale = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=np.float64)
@@ -73,18 +73,20 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
     low = np.array([math.log(0.01)] * d + [math.log(1e-3)] * 2)
     high = np.array([math.log(10.0)] * d + [math.log(1e2)] * 2)
     m1, m2 = np.zeros_like(theta), np.zeros_like(theta)
+    eye = np.eye(n)
     for step in range(1, steps + 1):
         ls, outputscale, noise = np.exp(theta[:d]), math.exp(theta[d]), math.exp(theta[d + 1])
         scaled = diff2 / ls**2  # n x n x d
         base = outputscale * np.exp(-0.5 * scaled.sum(-1))
         k = base.copy()
         k[np.diag_indices(n)] += noise * scale + MIN_NOISE
-        try:
-            factor = cho_factor(k, lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
+        # LAPACK directly: the routines scipy's cho_factor / cho_solve call, without their
+        # per-call checks
+        chol, info = lapack.dpotrf(k, lower=1, clean=0)
+        if info != 0:
             break
-        alpha = cho_solve(factor, y, check_finite=False)
-        w = cho_solve(factor, np.eye(n), check_finite=False) - np.outer(alpha, alpha)
+        alpha, _ = lapack.dpotrs(chol, y, lower=1)
+        w = lapack.dpotrs(chol, eye, lower=1)[0] - np.outer(alpha, alpha)
         grad = np.empty_like(theta)
         wb = w * base
         grad[:d] = 0.5 * np.einsum("ij,ijk->k", wb, scaled)  # dK/dlog ls_k = base * scaled_k
@@ -113,6 +115,9 @@ def neg_log_posterior(x: np.ndarray, y: np.ndarray, hyper: Hyper) -> float:
     spread = np.array([_PRIOR["lengthscale"][1]] * d + [_PRIOR["outputscale"][1],
                                                         _PRIOR["noise"][1]])
     return float((nll + 0.5 * (((theta - centre) / spread) ** 2).sum()) / n)
+
+
+_ROWS = 4096  # candidates per block in `FourierFeatures.evaluate`
 
 
 class FourierFeatures:
@@ -144,14 +149,16 @@ class FourierFeatures:
         phase = torch.from_numpy(self.phase).float()
         w = torch.from_numpy(weights * math.sqrt(2.0 * hyper.outputscale / self.num_features))
         w = w.float()
-        out = torch.empty(len(x), weights.shape[1], dtype=torch.float64)
         xt = torch.from_numpy(np.ascontiguousarray(x))
-        # 4096-row chunks keep the `chunk x F` block in cache between the product, the cosine
-        # and the second product (2.3x faster than 65536-row chunks for 10^6 x 128 here)
-        for start in range(0, len(x), 4096):
-            part = xt[start:start + 4096].float()
+        if len(x) <= _ROWS:  # a sampler's pool: one block, no output buffer to fill
+            return (torch.addmm(phase, xt.float(), omega).cos_() @ w).double().numpy()
+        out = torch.empty(len(x), weights.shape[1], dtype=torch.float64)
+        # 4096-row blocks keep the `block x F` array in cache between the product, the cosine
+        # and the second product (2.3x faster than 65536-row blocks for 10^6 x 128 here)
+        for start in range(0, len(x), _ROWS):
+            part = xt[start:start + _ROWS].float()
             proj = torch.addmm(phase, part, omega).cos_()
-            out[start:start + 4096] = (proj @ w).double()
+            out[start:start + _ROWS] = (proj @ w).double()
         return out.numpy()
 
     def state(self) -> list[np.ndarray]:

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
@@ -34,14 +35,20 @@ def refit_due(updates: int, every: int) -> bool:
 
 
 def cholesky(matrix: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factor, adding jitter until the factorisation succeeds."""
+    """Lower Cholesky factor, adding jitter until the factorisation succeeds.
+
+    LAPACK's `potrf` directly (what `scipy.linalg.cholesky` calls, so bit-identical to it): the
+    scipy wrapper's checks cost a fifth of a 128 x 128 factorisation, paid every sampler step.
+    """
     jitter = 1e-8 * float(np.mean(np.diag(matrix)))
     for _ in range(8):
-        try:
-            return scipy.linalg.cholesky(matrix, lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
-            matrix = matrix + jitter * np.eye(len(matrix))
-            jitter *= 10
+        chol, info = scipy.linalg.lapack.dpotrf(matrix, lower=1, clean=1)
+        if info == 0:
+            return chol
+        if info < 0:
+            raise ValueError(f"LAPACK potrf: illegal value in argument {-info}")
+        matrix = matrix + jitter * np.eye(len(matrix))
+        jitter *= 10
     raise InputDataError("the GP kernel matrix is not positive definite even with jitter")
 
 
@@ -172,5 +179,10 @@ def _solve(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 
 def solve_lower(chol: np.ndarray, rhs: np.ndarray, trans: int = 0) -> np.ndarray:
-    """`L^-1 rhs` (or `L^-T rhs` with `trans=1`) for lower-triangular `L`."""
-    return scipy.linalg.solve_triangular(chol, rhs, lower=True, trans=trans, check_finite=False)
+    """`L^-1 rhs` (or `L^-T rhs` with `trans=1`) for lower-triangular `L` with a nonzero
+    diagonal (a Cholesky factor). LAPACK's `trtrs` directly, as `scipy.linalg.solve_triangular`
+    calls it (bit-identical, without the wrapper's per-call checks)."""
+    out, info = scipy.linalg.lapack.dtrtrs(chol, rhs, lower=1, trans=trans)
+    if info != 0:
+        raise ValueError(f"LAPACK trtrs failed (info {info})")
+    return out

@@ -14,7 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy.linalg
+import scipy.linalg.lapack
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
@@ -46,7 +46,9 @@ class RandomFeatureModel(RiskModel):
 
     # Speed defaults (docs/benchmarks.md): 128 features and refits on the latest 128 points
     # every 256 updates cost the sinusoid run a fraction of what 256 / 256 / 32 did; on the
-    # landscape suite they score within noise of those (docs/results/landscapes.md).
+    # landscape suite they score within noise of those (docs/results/landscapes.md). 64 features
+    # in two dimensions cost a fifth less per sinusoid step but gave up 1.3 points of the
+    # suite's gain and one bad sinusoid seed in three (docs/benchmarks.md).
     def __init__(self, dim: int, *, num_features: int = 128, half_life: float = 256.0,
                  window: int = 1024, fit_points: int = 128, refit_every: int = 256,
                  fit_steps: int = 30, seed: SeedLike = None) -> None:
@@ -63,6 +65,9 @@ class RandomFeatureModel(RiskModel):
         self.evaluations = 0
         self._reset_stats()
         self._posterior: tuple[np.ndarray, np.ndarray] | None = None
+        self._batch_phi: tuple[np.ndarray, Hyper, np.ndarray] | None = None
+
+    batch_cache_rows = 4096  # larger batches are not kept for reuse
 
     def settings(self) -> dict[str, Any]:
         return {"num_features": self.num_features, "half_life": self.half_life,
@@ -76,8 +81,20 @@ class RandomFeatureModel(RiskModel):
         self.s_pp, self.s_p, self.s_py = np.zeros((f, f)), np.zeros(f), np.zeros(f)
         self.s_1 = self.s_y = self.s_yy = 0.0
 
-    def _add(self, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
+    def _phi(self, x: np.ndarray) -> np.ndarray:
+        """`features(x)`, reusing the last batch's: a sampler predicts a batch's risks (the
+        Pearson diagnostic) and then updates on the same batch, and the float64 cosines of the
+        features are a third of an update."""
+        cached = self._batch_phi
+        if cached is not None and cached[1] is self.hyper and cached[0].shape == x.shape and (
+                np.array_equal(cached[0], x)):
+            return cached[2]
         phi = self.features(x, self.hyper)
+        self._batch_phi = (x.copy(), self.hyper, phi)
+        return phi
+
+    def _add(self, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
+        phi = self.features(x, self.hyper) if len(x) > self.batch_cache_rows else self._phi(x)
         self.s_pp += (phi * w[:, None]).T @ phi
         self.s_p += w @ phi
         self.s_py += (w * y) @ phi
@@ -129,8 +146,10 @@ class RandomFeatureModel(RiskModel):
             mean, std = self._scale()
             b = (self.s_py - mean * self.s_p) / std
             noise = self.hyper.noise
-            chol = cholesky(np.eye(self.num_features) + self.s_pp / noise)
-            w_mean = scipy.linalg.cho_solve((chol, True), b / noise, check_finite=False)
+            precision = self.s_pp / noise
+            precision[np.diag_indices(self.num_features)] += 1.0  # I + s_pp / noise
+            chol = cholesky(precision)
+            w_mean, _ = scipy.linalg.lapack.dpotrs(chol, b / noise, lower=1)  # = cho_solve
             self._posterior = (chol, w_mean)
         return self._posterior
 
@@ -163,7 +182,8 @@ class RandomFeatureModel(RiskModel):
         x = np.asarray(x, dtype=np.float64)
         if self.s_1 == 0.0:
             return np.zeros(len(x))
-        return self.features(x, self.hyper) @ self._factor()[1]  # no triangular solve for std
+        phi = self.features(x, self.hyper) if len(x) > self.batch_cache_rows else self._phi(x)
+        return phi @ self._factor()[1]  # no triangular solve for std
 
     # ---------------------------------------------------------------- state
     _ARRAYS = ("x", "y", "t", "s_pp", "s_p", "s_py")
@@ -195,4 +215,4 @@ class RandomFeatureModel(RiskModel):
         self.s_1, self.s_y, self.s_yy = (float(v) for v in state["sums"])
         for k, v in arrays.items():
             setattr(self, k, v)
-        self._posterior = None
+        self._posterior, self._batch_phi = None, None
