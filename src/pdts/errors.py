@@ -6,6 +6,7 @@ fix the call without reading our source.
 
 from __future__ import annotations
 
+import math
 import numbers
 from typing import Any
 
@@ -41,6 +42,9 @@ def as_float_array(value: Any, name: str, *, ndim: int | None = None) -> np.ndar
         InputDataError: if `value` is not numeric, has the wrong number of dimensions, or holds
             NaN/inf.
     """
+    if type(value) is np.ndarray and value.dtype == np.float64 and (
+            ndim is None or value.ndim == ndim) and np.isfinite(value).all():
+        return value  # the common case, every sampler step: nothing to convert or report
     if hasattr(value, "detach") and hasattr(value, "cpu"):  # torch.Tensor without importing torch
         tensor = value.detach().cpu()
         # bfloat16 and friends have no NumPy dtype; float64 holds them exactly
@@ -83,22 +87,21 @@ def check_real(
 ) -> float:
     """Return `value` as a float if it is a finite real number (Python or NumPy, not bool) in the
     interval from `low` to `high` (closed unless `low_open` / `high_open`)."""
+    if not isinstance(value, (bool, np.bool_)) and isinstance(value, numbers.Real):
+        number = float(value)
+        if math.isfinite(number) and (low < number if low_open else low <= number) and (
+                number < high if high_open else number <= high):
+            return number
+    # the message is built only on failure: samplers check their settings every step
     expectation = "a finite number"
-    if np.isfinite(low) and np.isfinite(high):
+    if math.isfinite(low) and math.isfinite(high):
         left, right = "(" if low_open else "[", ")" if high_open else "]"
         expectation += f" in {left}{low:g}, {high:g}{right}"
-    elif np.isfinite(low):
+    elif math.isfinite(low):
         expectation += f" {'>' if low_open else '>='} {low:g}"
-    elif np.isfinite(high):
+    elif math.isfinite(high):
         expectation += f" {'<' if high_open else '<='} {high:g}"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise InputDataError(f"`{name}` must be {expectation}; got {value!r}")
-    number = float(value)
-    inside = (low < number if low_open else low <= number) and (
-        number < high if high_open else number <= high)
-    if not np.isfinite(number) or not inside:
-        raise InputDataError(f"`{name}` must be {expectation}; got {value!r}")
-    return number
+    raise InputDataError(f"`{name}` must be {expectation}; got {value!r}")
 
 
 def check_nonnegative(value: Any, name: str) -> float:

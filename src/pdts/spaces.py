@@ -118,7 +118,7 @@ class TaskSpace(ABC):
                 f"got shape {tuple(array.shape)}"
             )
         inside = self.contains(array)
-        if not np.all(inside):
+        if not inside.all():
             first = int(np.flatnonzero(~inside)[0])
             raise InputDataError(
                 f"`{name}` must lie in the task space {self!r}; row {first} is "
@@ -217,7 +217,7 @@ class Box(TaskSpace):
         return self.low + (self.high - self.low) * _check_rng(rng).random((n, self.dim))
 
     def contains(self, tasks: np.ndarray) -> np.ndarray:
-        return np.all((tasks >= self.low) & (tasks <= self.high), axis=-1)
+        return ((tasks >= self.low) & (tasks <= self.high)).all(axis=-1)
 
     def to_unit(self, tasks: np.ndarray) -> np.ndarray:
         return (np.asarray(tasks, dtype=np.float64) - self.low) / (self.high - self.low)

@@ -43,6 +43,14 @@ def test_resolve_raises_input_data_error_for_bad_values():
         bench.resolve("erm", -1)
 
 
+def test_a_whole_section_is_not_an_override_and_the_error_says_how_to_set_it():
+    bench = get_benchmark("sinusoid")
+    with pytest.raises(InputDataError, match=r"`sampler` names a config section.*sampler\.KEY"):
+        bench.resolve("pdts", 0, overrides={"sampler": {"gamma": 1.0}})
+    config = bench.resolve("pdts", 0, overrides={"sampler.gamma": 1.0})
+    assert config["sampler"]["gamma"] == 1.0
+
+
 class PoolOf8(PDTS):
     """PDTS with a different library default, as if the library's defaults had moved."""
 

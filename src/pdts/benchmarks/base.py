@@ -125,7 +125,13 @@ def _apply_overrides(config: dict[str, Any], overrides: dict[str, Any], method: 
                 raise UnknownNameError(f"override `{key}`: `{part}` is not a config section")
             target = target[part]
         known = sampler_keys if path[:-1] == ["sampler"] else target
-        if path[-1] not in known or isinstance(target.get(path[-1]), dict):
+        if isinstance(target.get(path[-1]), dict):
+            raise InputDataError(
+                f"override `{key}` names a config section, which is set key by key: "
+                f"`--set {key}.KEY=VALUE` (keys: {sorted(target[path[-1]]) or 'none yet'})"
+                + ("; a sampler setting also takes the shortcut `--set KEY=VALUE`"
+                   if path == ["sampler"] else ""))
+        if path[-1] not in known:
             raise UnknownNameError(
                 f"override `{key}` must name a config key or a {method!r} setting among "
                 f"{sorted(set(config) | set(sampler_keys))}; got unknown {key!r}"

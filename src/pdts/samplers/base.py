@@ -119,7 +119,7 @@ class TaskSampler(ABC):
                 f"{tuple(risks.shape)}"
             )
         too_large = np.abs(risks) >= MAX_ABS_RISK
-        if np.any(too_large):
+        if too_large.any():
             i = int(np.flatnonzero(too_large)[0])
             raise InputDataError(
                 f"`risks` must satisfy |risk| < {MAX_ABS_RISK:g} (rescale the risk); got "
