@@ -1,7 +1,9 @@
 """Speed of the core on this machine: selection, risk-model updates, scoring, whole runs.
 
-Run: python benchmarks/core_speed.py [--quick] [--sinusoid-iterations N]
-(prints a markdown table; one torch thread). Targets: selection B=16 of N=512 (d=2) < 1 ms;
+Run: python benchmarks/core_speed.py [--quick] [--sinusoid-iterations N] [--pool-only]
+(prints a markdown table; one torch thread). `--pool-only` times just the 10^6-pool rows, split
+into scoring and selection: run it under `PYTHONPATH=<another checkout>/src` too, interleaved,
+to compare two versions of the library side by side. Targets: selection B=16 of N=512 (d=2) < 1 ms;
 B=100 of N=6400 (d=8) < 50 ms; default PDTS scoring and selecting B=32 of a 10^6 pool (d=8)
 < 0.5 s (drawing the pool is timed on its own row); a default-preset sinusoid PDTS run <= 1.25x
 an ERM run, both measured here side by side (interleaved, best of `--repeats`).
@@ -43,12 +45,18 @@ def main() -> None:
     parser.add_argument("--sinusoid-iterations", type=int, default=2000,
                         help="iterations of each side-by-side sinusoid run (0: skip)")
     parser.add_argument("--repeats", type=int, default=2, help="sinusoid runs per method")
+    parser.add_argument("--pool-only", action="store_true",
+                        help="only the default PDTS rows on a 10^6 pool, scoring and selection apart")
     args = parser.parse_args()
     torch.set_num_threads(1)
     threadpool_limits(1)  # one BLAS thread too, as every pdts run uses (see pdts.grid.execute)
     rng = np.random.default_rng(0)
     reps = 3 if args.quick else 20
     rows = []
+    if args.pool_only:
+        rows += pool_rows(rng, split=True)
+        print_rows(rows)
+        return
     for k, n, d, target, objective in [(16, 512, 2, 1e-3, "sum"), (100, 6400, 8, 50e-3, "min"),
                                        (32, 10**6, 8, 1.0, "sum")]:
         points, scores = rng.random((n, d)), rng.normal(size=n)
@@ -86,6 +94,14 @@ def main() -> None:
         t = best_of(lambda: model.update(x, x[:, 0], gen), reps)
         rows.append((f"risk model {name}: update, batch 16, d=8 (steady state)", t, None, ""))
 
+    rows += pool_rows(rng)
+    if args.sinusoid_iterations:
+        rows.append(sinusoid_ratio(args.sinusoid_iterations, args.repeats))
+    print_rows(rows)
+
+
+def pool_rows(rng: np.random.Generator, split: bool = False) -> list[tuple]:
+    """Default PDTS on a 10^6 pool in 8-d: scoring + selection (the target), and `sample()`."""
     space = pdts.Box(np.zeros(8), np.ones(8))
     sampler = pdts.make_sampler("pdts", space, batch_size=32, pool_size=10**6, seed=0)
     for _ in range(3):
@@ -93,20 +109,36 @@ def main() -> None:
         sampler.update(tasks, tasks[:, 0])
     pool = space.sample(10**6, rng)
     gen = torch.Generator().manual_seed(0)
+    scores = sampler.acquisition(sampler.model, pool, gen)
 
     def score_and_select() -> None:
-        scores = sampler.acquisition(sampler.model, pool, gen)
-        sampler.selector(pool, pool, scores, 32)
+        sampler.selector(pool, pool, sampler.acquisition(sampler.model, pool, gen), 32)
 
+    rows = []
+    if split:
+        rows.append(("default PDTS scoring: 10^6 pool, d=8",
+                     best_of(lambda: sampler.acquisition(sampler.model, pool, gen), 3), None, ""))
+        rows.append(("default PDTS selection: B=32 of the scored 10^6 pool",
+                     best_of(lambda: sampler.selector(pool, pool, scores, 32), 3), None, ""))
     t = best_of(score_and_select, 3)
     rows.append(("default PDTS scoring + selection: B=32 of a 10^6 pool, d=8", t, 0.5,
-                 f"risk model {type(sampler.model).__name__}, {sampler.selector!r}"))
-    t = best_of(sampler.sample, 3)
-    rows.append(("default PDTS sample(): the same plus drawing the pool", t, None, ""))
+                 f"pdts at {_code()}, risk model {type(sampler.model).__name__}, "
+                 f"{sampler.selector!r}"))
+    if not split:
+        rows.append(("default PDTS sample(): the same plus drawing the pool",
+                     best_of(sampler.sample, 3), None, ""))
+    return rows
 
-    if args.sinusoid_iterations:
-        rows.append(sinusoid_ratio(args.sinusoid_iterations, args.repeats))
 
+def _code() -> str:
+    """The library's commit (with `+dirty`), or its version outside a checkout."""
+    from pdts.provenance import provenance
+    info = provenance()
+    commit = info.get("commit")
+    return (commit[:7] + ("+dirty" if info.get("dirty") else "")) if commit else info["pdts"]
+
+
+def print_rows(rows: list[tuple]) -> None:
     print("| operation | time | target | note |\n|---|---|---|---|")
     for label, t, target, note in rows:
         if isinstance(target, str):  # a ratio row
