@@ -49,3 +49,30 @@ def test_timing_and_old_runs_without_metadata(tmp_path):
     assert "## old-bench: final evaluation (metric, lower is better)" in text
     assert "| erm | 2 | **1.500 ± 0.500** |" in text
     assert "| method | eval | train |" in text and "| erm | 1.0 s | 2.0 s (200.00 ms/it) |" in text
+
+
+def _provenance(commit, dirty=False, torch="2.13.0"):
+    return {"pdts": "0.1.0", "commit": commit, "dirty": dirty,
+            "libraries": {"numpy": "2.4.6", "torch": torch}}
+
+
+def test_code_table_names_the_commits_and_flags_a_mixed_row(tmp_path):
+    from synthetic_runs import eval_record, write_run
+    final = eval_record("test", 10, 1.0, 2.0)
+    write_run(tmp_path, "b", "erm", 0, meta=None, final=final,
+              provenance=_provenance("a" * 40))
+    write_run(tmp_path, "b", "erm", 1, meta=None, final=final,
+              provenance=_provenance("a" * 40), resumes=2)
+    write_run(tmp_path, "b", "pdts", 0, meta=None, final=final,
+              provenance=_provenance("a" * 40))
+    write_run(tmp_path, "b", "pdts", 1, meta=None, final=final,
+              provenance=_provenance("b" * 40, dirty=True, torch="2.12.0"))
+    text = _render(tmp_path)
+    assert "| erm | aaaaaaa (2) | numpy 2.4.6, torch 2.13.0 | 1 of 2 |" in text
+    assert ("| pdts | **mixed**: aaaaaaa (1); bbbbbbb (uncommitted edits) (1) | **2 sets** "
+            "| 0 of 2 |") in text
+
+
+def test_no_code_table_for_runs_without_provenance(tmp_path):
+    old_runs(tmp_path)
+    assert "Code each run finished on" not in _render(tmp_path)

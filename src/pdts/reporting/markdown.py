@@ -34,6 +34,7 @@ def render(root: Path, groups: Groups, waiting: list[Path], **bootstrap: Any) ->
             if any(cell.n > 1 for row in cells.values() for cell in row.values()):
                 lines += _intervals(cells, columns, metric.higher_is_better, **bootstrap)
         lines += timing(by_label)
+        lines += code(by_label)
     if waiting:
         lines += [f"{len(waiting)} run(s) not finished (not in the table): "
                   + ", ".join(str(p.relative_to(root)) for p in waiting[:10])
@@ -132,4 +133,35 @@ def timing(by_label: dict[str, list[Run]]) -> list[str]:
                 cell += f" ({np.mean(per):.2f} ms/it)"
             cells.append(cell)
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def code(by_label: dict[str, list[Run]]) -> list[str]:
+    """Which code each row's runs finished on (`result.json` provenance), so that a table mixing
+    commits, uncommitted edits or library versions says so. Empty when no run records it."""
+    if not any("provenance" in r.result for rs in by_label.values() for r in rs):
+        return []
+    lines = ["Code each run finished on (`provenance` in `result.json`; a resumed run records the "
+             "code that finished it):", "", "| method | pdts commit (runs) | libraries | resumed |",
+             "|---|---|---|---|"]
+    for label, runs in by_label.items():
+        commits: dict[str, int] = {}
+        libraries: set[str] = set()
+        for run in runs:
+            info = run.result.get("provenance") or {}
+            commit = info.get("commit")
+            key = "not recorded" if not info else (
+                (commit[:7] + (" (uncommitted edits)" if info.get("dirty") else ""))
+                if commit else f"pdts {info.get('pdts', '?')} (no checkout)")
+            commits[key] = commits.get(key, 0) + 1
+            libs = info.get("libraries") or {}
+            if libs:
+                libraries.add(", ".join(f"{k} {v}" for k, v in sorted(libs.items())))
+        shown = "; ".join(f"{k} ({n})" for k, n in commits.items())
+        if len(commits) > 1:
+            shown = f"**mixed**: {shown}"
+        libs = next(iter(libraries)) if len(libraries) == 1 else (
+            f"**{len(libraries)} sets**" if libraries else "")
+        resumed = sum(1 for r in runs if int(r.result.get("resumes") or 0) > 0)
+        lines.append(f"| {label} | {shown} | {libs} | {resumed} of {len(runs)} |")
     return lines + [""]
