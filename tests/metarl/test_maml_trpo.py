@@ -110,7 +110,7 @@ def _objective(seed=0, weights=None):
 
 def test_meta_gradient_is_second_order_and_matches_finite_differences():
     _, batch, obj = _objective(weights=torch.tensor([0.2, 1.0, 1.8], dtype=torch.float64))
-    gradient = obj.gradient()
+    gradient, _ = obj.gradient_and_loss()
     g = torch.Generator().manual_seed(5)
     for _ in range(3):
         v = torch.randn(obj.theta.shape, generator=g, dtype=torch.float64)
@@ -210,7 +210,7 @@ def test_batched_forward_gives_vmaps_numbers_exactly(dtype):
 def test_gradient_and_loss_equal_the_separate_calls_exactly():
     _, _, obj = _objective(weights=torch.tensor([0.2, 1.0, 1.8], dtype=torch.float64))
     gradient, value = obj.gradient_and_loss()
-    assert torch.equal(gradient, obj.gradient())
+    assert torch.equal(gradient, grad(obj.loss)(obj.theta))  # the plain definition
     assert value == float(obj.loss(obj.theta))
     loss, kl = obj.loss_and_kl(obj.theta)
     assert float(loss) == value and float(kl) == float(obj.kl(obj.theta))

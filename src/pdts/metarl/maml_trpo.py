@@ -210,9 +210,6 @@ class _Objective:
                 b.q_act, b.q_adv, b.q_mask, self.old_logp, self.old_mean, self.old_std)
         return (self.weights * losses).sum(), kls.mean()
 
-    def gradient(self) -> torch.Tensor:
-        return grad(self.loss)(self.theta)
-
     def gradient_and_loss(self) -> tuple[torch.Tensor, float]:
         """The surrogate's gradient and its value at `theta` (the line search's reference)."""
         gradient, value = grad_and_value(self.loss)(self.theta)
