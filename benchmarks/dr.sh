@@ -46,7 +46,7 @@ for step in $steps; do
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --tag b128 \
         --out "$OUT/dr-erm-search" --resume ;;
     erm-search-next)  # the candidates after erm-search (64-64 hovered to 3e5, dr.md; c64-g098 ran
-      # to 1.5e5 steps on 2026-12-17, d400 not run):
+      # to 3e5 steps on 2026-12-17 and did not land either, d400 not run):
       # gamma 0.98 (a shorter horizon makes hovering less attractive; our guess, untested), and
       # rl-baselines3-zoo's TD3 LunarLanderContinuous networks (SB3's TD3 defaults 400-300, Adam
       # 1e-3; 3e5 steps, batch 256, 1000 learning starts there too); about 25 and 80 CPU min
