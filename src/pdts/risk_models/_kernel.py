@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy.linalg import cho_factor, cho_solve, lapack
+from scipy.linalg import cho_factor, cho_solve
+
+from pdts.risk_models._linalg import solve_cholesky, try_cholesky
 
 # priors (log scale): lengthscale ~ LN(log 0.3, 1); noise var ~ LN(log 0.05, 2);
 # output scale ~ LN(0, 1). Wide enough that the data decide, firm enough for 10 points.
@@ -58,8 +60,8 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
 
     `noise_scale` (per point, >= 1) inflates the noise of older points (recency weighting).
     Adam on log-parameters with the closed-form gradient
-    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2` (NumPy and LAPACK directly:
-    torch's CPU Cholesky and its backward are ~30x slower at this size).
+    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2` (NumPy/SciPy: torch's CPU
+    Cholesky and its backward are ~30x slower at this size).
     """
     n, d = x.shape
     scale = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=np.float64)
@@ -80,13 +82,11 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
         base = outputscale * np.exp(-0.5 * scaled.sum(-1))
         k = base.copy()
         k[np.diag_indices(n)] += noise * scale + MIN_NOISE
-        # LAPACK directly: the routines scipy's cho_factor / cho_solve call, without their
-        # per-call checks
-        chol, info = lapack.dpotrf(k, lower=1, clean=0)
-        if info != 0:
+        chol = try_cholesky(k)
+        if chol is None:
             break
-        alpha, _ = lapack.dpotrs(chol, y, lower=1)
-        w = lapack.dpotrs(chol, eye, lower=1)[0] - np.outer(alpha, alpha)
+        alpha = solve_cholesky(chol, y)
+        w = solve_cholesky(chol, eye) - np.outer(alpha, alpha)
         grad = np.empty_like(theta)
         wb = w * base
         grad[:d] = 0.5 * np.einsum("ij,ijk->k", wb, scaled)  # dK/dlog ls_k = base * scaled_k

@@ -13,14 +13,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy.linalg
-import scipy.linalg.lapack
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
 from pdts.risk_models._kernel import (
     FourierFeatures, Hyper, fit_hyper, rbf, recency_weight, standardise,
 )
+from pdts.risk_models._linalg import cholesky, solve_cholesky, solve_lower
 from pdts.risk_models.base import RiskModel, standard_normal
 from pdts.seeding import SeedLike, spawn, torch_generator
 
@@ -32,24 +31,6 @@ def refit_due(updates: int, every: int) -> bool:
     if updates <= every:
         return updates & (updates - 1) == 0
     return updates % every == 0
-
-
-def cholesky(matrix: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factor, adding jitter until the factorisation succeeds.
-
-    LAPACK's `potrf` directly (what `scipy.linalg.cholesky` calls, so bit-identical to it): the
-    scipy wrapper's checks cost a fifth of a 128 x 128 factorisation, paid every sampler step.
-    """
-    jitter = 1e-8 * float(np.mean(np.diag(matrix)))
-    for _ in range(8):
-        chol, info = scipy.linalg.lapack.dpotrf(matrix, lower=1, clean=1)
-        if info == 0:
-            return chol
-        if info < 0:
-            raise ValueError(f"LAPACK potrf: illegal value in argument {-info}")
-        matrix = matrix + jitter * np.eye(len(matrix))
-        jitter *= 10
-    raise InputDataError("the GP kernel matrix is not positive definite even with jitter")
 
 
 class GaussianProcess(RiskModel):
@@ -117,7 +98,7 @@ class GaussianProcess(RiskModel):
             ys, scale = self._targets()
             noise = self.hyper.noise * scale
             chol = cholesky(rbf(self.x, self.x, self.hyper) + np.diag(noise))
-            alpha = _solve(chol, ys)
+            alpha = solve_cholesky(chol, ys)
             self._posterior = (chol, alpha, ys, noise)
         return self._posterior
 
@@ -130,7 +111,7 @@ class GaussianProcess(RiskModel):
         chol, _, ys, noise = self._factor()
         eps = standard_normal((len(ys), num_samples), generator) * np.sqrt(noise)[:, None]
         prior_at_data = self.features(self.x, self.hyper) @ weights
-        correction = _solve(chol, ys[:, None] - prior_at_data - eps)  # window x m
+        correction = solve_cholesky(chol, ys[:, None] - prior_at_data - eps)  # window x m
         out = np.empty((num_samples, len(x)))
         for start in range(0, len(x), CHUNK):
             part = x[start:start + CHUNK]
@@ -171,18 +152,3 @@ class GaussianProcess(RiskModel):
         self.features.load(state["features"])
         self.x, self.y, self.t = x, y, t
         self._posterior = None
-
-
-def _solve(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """`(L L^T)^-1 rhs` for lower-triangular `L`."""
-    return scipy.linalg.cho_solve((chol, True), rhs, check_finite=False)
-
-
-def solve_lower(chol: np.ndarray, rhs: np.ndarray, trans: int = 0) -> np.ndarray:
-    """`L^-1 rhs` (or `L^-T rhs` with `trans=1`) for lower-triangular `L` with a nonzero
-    diagonal (a Cholesky factor). LAPACK's `trtrs` directly, as `scipy.linalg.solve_triangular`
-    calls it (bit-identical, without the wrapper's per-call checks)."""
-    out, info = scipy.linalg.lapack.dtrtrs(chol, rhs, lower=1, trans=trans)
-    if info != 0:
-        raise ValueError(f"LAPACK trtrs failed (info {info})")
-    return out

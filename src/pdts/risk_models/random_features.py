@@ -14,18 +14,19 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy.linalg.lapack
 import torch
 
 from pdts.errors import InputDataError, check_nonnegative, check_positive_int
 from pdts.risk_models._kernel import (
     FourierFeatures, Hyper, fit_hyper, recency_weight, standardise,
 )
+from pdts.risk_models._linalg import cholesky, solve_cholesky, solve_lower
 from pdts.risk_models.base import RiskModel, standard_normal
-from pdts.risk_models.gp import cholesky, refit_due, solve_lower
+from pdts.risk_models.gp import refit_due
 from pdts.seeding import SeedLike, spawn, torch_generator
 
 CLIP = 5.0  # standardised labels beyond this many stds are winsorised
+BATCH_CACHE_ROWS = 4096  # larger batches' features are not kept for reuse
 
 
 class RandomFeatureModel(RiskModel):
@@ -67,8 +68,6 @@ class RandomFeatureModel(RiskModel):
         self._posterior: tuple[np.ndarray, np.ndarray] | None = None
         self._batch_phi: tuple[np.ndarray, Hyper, np.ndarray] | None = None
 
-    batch_cache_rows = 4096  # larger batches are not kept for reuse
-
     def settings(self) -> dict[str, Any]:
         return {"num_features": self.num_features, "half_life": self.half_life,
                 "window": self.window, "fit_points": self.fit_points,
@@ -85,6 +84,8 @@ class RandomFeatureModel(RiskModel):
         """`features(x)`, reusing the last batch's: a sampler predicts a batch's risks (the
         Pearson diagnostic) and then updates on the same batch, and the float64 cosines of the
         features are a third of an update."""
+        if len(x) > BATCH_CACHE_ROWS:  # copying and comparing would cost what it saves
+            return self.features(x, self.hyper)
         cached = self._batch_phi
         if cached is not None and cached[1] is self.hyper and cached[0].shape == x.shape and (
                 np.array_equal(cached[0], x)):
@@ -94,7 +95,7 @@ class RandomFeatureModel(RiskModel):
         return phi
 
     def _add(self, x: np.ndarray, y: np.ndarray, w: np.ndarray) -> None:
-        phi = self.features(x, self.hyper) if len(x) > self.batch_cache_rows else self._phi(x)
+        phi = self._phi(x)
         self.s_pp += (phi * w[:, None]).T @ phi
         self.s_p += w @ phi
         self.s_py += (w * y) @ phi
@@ -149,7 +150,7 @@ class RandomFeatureModel(RiskModel):
             precision = self.s_pp / noise
             precision[np.diag_indices(self.num_features)] += 1.0  # I + s_pp / noise
             chol = cholesky(precision)
-            w_mean, _ = scipy.linalg.lapack.dpotrs(chol, b / noise, lower=1)  # = cho_solve
+            w_mean = solve_cholesky(chol, b / noise)
             self._posterior = (chol, w_mean)
         return self._posterior
 
@@ -182,7 +183,7 @@ class RandomFeatureModel(RiskModel):
         x = np.asarray(x, dtype=np.float64)
         if self.s_1 == 0.0:
             return np.zeros(len(x))
-        phi = self.features(x, self.hyper) if len(x) > self.batch_cache_rows else self._phi(x)
+        phi = self._phi(x)
         return phi @ self._factor()[1]  # no triangular solve for std
 
     # ---------------------------------------------------------------- state
