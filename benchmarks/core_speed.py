@@ -46,7 +46,8 @@ def main() -> None:
                         help="iterations of each side-by-side sinusoid run (0: skip)")
     parser.add_argument("--repeats", type=int, default=2, help="sinusoid runs per method")
     parser.add_argument("--pool-only", action="store_true",
-                        help="only the default PDTS rows on a 10^6 pool, scoring and selection apart")
+                        help="only the default PDTS rows on a 10^6 pool, scoring and selection "
+                             "apart")
     args = parser.parse_args()
     torch.set_num_threads(1)
     threadpool_limits(1)  # one BLAS thread too, as every pdts run uses (see pdts.grid.execute)

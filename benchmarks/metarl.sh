@@ -41,10 +41,9 @@ for step in $steps; do
       speed_run metarl-iter-speed "$REPO/src"; folders+=(metarl-iter-speed)
       python "$REPO/benchmarks/metarl_speed.py" --runs "${folders[@]}" ;;
     full)    # the paper's budget, ReacherPos: 250 iterations x 5 methods x 3 seeds, the meta-test
-             # (100 tasks) every 25 iterations (11 in all), no validation split; one process per seed. Estimated wall time on one core (docs/results/
-             # metarl.md, Speed): ~5.8 h quiet (old code f5e806a: ~7.8 h at this schedule, ~9.4 h
-             # at the default eval_every=10 with validation), ~9.4 h at load 5-6 as measured on
-             # 2026-12-17. DRM runs ~1.3x an ERM run (twice the rollouts). 7 seeds: x 7/3.
+             # (100 tasks) every 25 iterations (11 in all), no validation split; one process per
+             # seed. Measured on seed 0 (docs/results/metarl.md): about 2 h of one core per seed
+             # (ERM 19 min, DRM about 34, GDRM about 26, MPTS 21, PDTS 20). 7 seeds: x 7/3.
       # seeds in turn, so that an interrupted grid leaves whole seeds behind
       for seed in 0 1 2; do
         pdts grid reacherpos --methods "${METHODS[@]}" --seeds $seed --backend serial --quiet \

@@ -38,8 +38,8 @@ def _git(*args: str) -> str | None:
 @lru_cache(maxsize=1)
 def provenance() -> dict[str, Any]:
     """`{"pdts", "commit", "dirty", "python", "platform", "libraries"}`; `commit` and `dirty`
-    are None unless the package is part of a git checkout; `dirty` says whether tracked files under the package
-    differed from that commit. Computed once per process."""
+    are None unless the package is part of a git checkout; `dirty` says whether tracked files
+    under the package differed from that commit. Computed once per process."""
     from pdts import __version__
 
     # the package must be tracked by the checkout git finds: an installed copy inside some other

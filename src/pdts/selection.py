@@ -304,12 +304,11 @@ def _ranked_contenders(points: np.ndarray, scores: np.ndarray, k: int, weight: f
     """`_contenders` for rank-transformed scores of a large pool without ranking all of it.
 
     Returns (contender indices ascending, their `score_scale * rank / n`, their points in
-    float32), or (None, None, None) when
-    nearly every candidate is a contender (then ranking the whole pool costs no more). Ranks are
-    ordinal (ties in a fixed order). Two exact cuts: only the `m` best ranks can beat the k-th best with
-    the largest distance term of any candidate (a partition, no sort of the pool), then each of
-    those is kept only if its own bound, from the farthest corner of the pool's bounding box
-    from it, reaches the k-th best.
+    float32), or (None, None, None) when nearly every candidate is a contender (then ranking
+    the whole pool costs no more). Ranks are ordinal (ties in a fixed order). Two exact cuts:
+    only the `m` best ranks can beat the k-th best with the largest distance term of any
+    candidate (a partition, no sort of the pool), then each of those is kept only if its own
+    bound, from the farthest corner of the pool's bounding box from it, reaches the k-th best.
     """
     n = points.shape[0]
     span = high - low

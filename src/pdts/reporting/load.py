@@ -9,7 +9,6 @@ stays in the tables.
 
 from __future__ import annotations
 
-
 import json
 import sys
 import warnings
