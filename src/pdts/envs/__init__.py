@@ -9,8 +9,9 @@
 - `pdts/ErgoReacherDR-v0`: 4 servo force limits in [0.1, 2] N m, then 4 max joint velocities in
   [2, 20] rad/s, default (1, 1, 1, 1, 18, 18, 18, 18); obs 10, act 4; 100 steps.
 
-Importing this package registers the ids with gymnasium (its convention), so
-`gymnasium.make("pdts/LunarLanderDR-v0")` works after `import pdts.envs`, and
+Importing this package registers the ids with gymnasium (its convention), the five Meta-RL ids of
+`pdts.envs.metarl` (`METARL_ENV_IDS`) included, so `gymnasium.make("pdts/LunarLanderDR-v0")` and
+`gymnasium.make("pdts/ReacherPos-v0")` work after `import pdts.envs`, and
 `gymnasium.make("pdts.envs:pdts/LunarLanderDR-v0")` works with no import at all. Each env has `task_space` (a
 `pdts.spaces.Box`), `default_task`, `task` and `set_task(task)` (pending until the next reset);
 `reset(options={"task": task})` sets the task directly and `info["task"]` is returned by `reset`
@@ -47,6 +48,21 @@ _SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = (
     ("pdts/ErgoReacherDR-v0", "pdts.envs.ergo_reacher:ErgoReacherDR", 100, {}),
 )
 
+# The Meta-RL ids are registered here too, so that `import pdts.envs` makes every pdts id, and
+# not in `pdts.envs.metarl`, whose import loads MuJoCo. That is why each horizon is written here
+# beside its family's `HORIZON` (a test checks they agree).
+_METARL_SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = tuple(
+    (f"pdts/{name}-v0", f"pdts.envs.metarl.env:{name}", horizon, {})
+    for name, horizon in (
+        ("HalfCheetahVel", 200),
+        ("HalfCheetahMassVel", 200),
+        ("Walker2dVel", 200),
+        ("Walker2dMassVel", 200),
+        ("ReacherPos", 50),
+    )
+)
+METARL_ENV_IDS = tuple(spec[0] for spec in _METARL_SPECS)
+
 _CLASSES = {
     "LunarLanderDR": "pdts.envs.lunar_lander",
     "PusherDR": "pdts.envs.pusher",
@@ -54,12 +70,12 @@ _CLASSES = {
     "TaskConditionedEnv": "pdts.envs._task",
 }
 
-__all__ = ["ENV_IDS", "ErgoReacherDR", "LunarLanderDR", "PusherDR", "TaskConditionedEnv",
+__all__ = ["ENV_IDS", "METARL_ENV_IDS", "ErgoReacherDR", "LunarLanderDR", "PusherDR", "TaskConditionedEnv",
            "register_envs"]
 
 
 def register_envs() -> None:
-    """Register the pdts env ids with gymnasium; ids already in the registry are left alone.
+    """Register the pdts env ids (DR and Meta-RL) with gymnasium; ids already there are left alone.
 
     Importing `pdts.envs` already did this; calling it again is harmless."""
     try:
@@ -69,7 +85,7 @@ def register_envs() -> None:
             "the pdts envs need gymnasium>=1.0: pip install 'pdts[gym]'"
         ) from exc
 
-    for env_id, entry_point, max_steps, kwargs in _SPECS:
+    for env_id, entry_point, max_steps, kwargs in _SPECS + _METARL_SPECS:
         if env_id in gymnasium.registry:
             continue
         gymnasium.register(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -55,9 +57,28 @@ def test_every_id_is_registered_with_its_horizon():
         env.close()
 
 
-def test_make_without_import_through_the_module_prefix():
-    env = gym.make("pdts.envs.metarl:pdts/ReacherPos-v0")
+def test_registered_horizons_are_the_families_horizons():
+    # pdts.envs registers these ids without importing MuJoCo, so it writes the horizons itself
+    for env_id, family in metarl.FAMILIES.items():
+        assert gym.registry[env_id].max_episode_steps == family.HORIZON, env_id
+
+
+@pytest.mark.parametrize("module", ["pdts.envs", "pdts.envs.metarl"])
+def test_make_without_import_through_the_module_prefix(module):
+    env = gym.make(f"{module}:pdts/ReacherPos-v0")
     assert env.unwrapped.task_space.names == ("goal_x", "goal_y")
+
+
+def test_importing_pdts_envs_registers_the_metarl_ids_without_mujoco():
+    code = (
+        "import sys, gymnasium, pdts.envs\n"
+        f"assert all(i in gymnasium.registry for i in {list(EXPECTED)!r}), 'not registered'\n"
+        "assert 'mujoco' not in sys.modules, 'eager import'\n"
+        "env = gymnasium.make('pdts/ReacherPos-v0')\n"
+        "assert env.spec.max_episode_steps == 50\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
 
 
 @pytest.mark.parametrize("env_id", sorted(EXPECTED))

@@ -8,14 +8,17 @@
 | `pdts/Walker2dMassVel-v0` | m_scale, velocity | 200 | same |
 | `pdts/ReacherPos-v0` | goal_x, goal_y in [-0.2, 0.2] | 50 | `-norm(tip - goal) - a.a` |
 
-Importing this package registers the ids (as `pdts.envs` does for the DR envs), so
-`gymnasium.make("pdts.envs.metarl:pdts/ReacherPos-v0")` works with no import. Where the v5
+The ids are registered by `pdts.envs` (imported first as this package's parent), so
+`gymnasium.make("pdts/ReacherPos-v0")` works after `import pdts.envs`, and
+`gymnasium.make("pdts.envs:pdts/ReacherPos-v0")` with no import. Where the v5
 models differ from the authors' gym 0.10 ones: `docs/results/metarl.md` and the family modules.
 `FAMILIES` maps each id to its `TaskFamily` class (what `pdts.metarl.rollout` steps).
 """
 
 from __future__ import annotations
 
+from pdts.envs import METARL_ENV_IDS as ENV_IDS
+from pdts.envs import register_envs
 from pdts.envs.metarl.env import (
     HalfCheetahMassVel,
     HalfCheetahVel,
@@ -26,22 +29,7 @@ from pdts.envs.metarl.env import (
 )
 
 _CLASSES = (HalfCheetahVel, HalfCheetahMassVel, Walker2dVel, Walker2dMassVel, ReacherPos)
-ENV_IDS = tuple(f"pdts/{cls.__name__}-v0" for cls in _CLASSES)
 FAMILIES = {f"pdts/{cls.__name__}-v0": cls.family_class for cls in _CLASSES}
-
-
-def register_envs() -> None:
-    """Register the Meta-RL ids with gymnasium (ids already there are left alone)."""
-    import gymnasium
-
-    for cls in _CLASSES:
-        env_id = f"pdts/{cls.__name__}-v0"
-        if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point=f"{cls.__module__}:{cls.__name__}",
-                               max_episode_steps=cls.family_class.HORIZON)
-
-
-register_envs()
 
 __all__ = ["ENV_IDS", "FAMILIES", "HalfCheetahMassVel", "HalfCheetahVel", "MetaRLEnv",
            "ReacherPos", "Walker2dMassVel", "Walker2dVel", "register_envs"]
