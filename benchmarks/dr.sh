@@ -2,7 +2,8 @@
 # Regenerates the DR figures in docs/results/dr.md.
 # Usage: bash benchmarks/dr.sh [STEP]...   (default: lunar report)
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
-#   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-report
+#   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
+#                                       erm-search-report
 #                                       pusher-erm ergo-erm lunar-learn pusher-learn ergo-learn
 #   report
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
@@ -53,6 +54,12 @@ for step in $steps; do
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
         --tag c64-g098 --out "$OUT/dr-erm-search" --resume
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[400,300]' --tag d400 \
+        --out "$OUT/dr-erm-search" --resume ;;
+    erm-search-zoo)  # rl-baselines3-zoo's whole TD3 LunarLanderContinuous entry, not only its
+      # networks: 400-300, gamma 0.98, a 2e5-transition buffer, 1e4 learning starts (noise 0.1,
+      # Adam 1e-3 and one update per transition as in LEARN); about 80 CPU min per 3e5 steps
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[400,300]' --set td3.gamma=0.98 \
+        --set td3.buffer_size=200000 --set td3.learning_starts=10000 --tag e400-zoo \
         --out "$OUT/dr-erm-search" --resume ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
