@@ -2,9 +2,12 @@
 
 Every method of a seed starts from the same policy and meets the same meta-test tasks, so
 per-seed differences remove the (large) spread between initialisations that the unpaired
-mean ± s.e. of `pdts report` carries. Prints a markdown table of the final meta-test.
+mean ± s.e. of `pdts report` carries. Prints a markdown table of the final meta-test or, with
+`--last K`, of each run's average over its last K meta-tests: MAML-TRPO's meta-test return jumps
+between evaluations (a CVaR_0.9 of -17 can read -68 one evaluation and -16 the next), so one
+evaluation point ranks methods by luck more than the average of a few does.
 
-    python benchmarks/metarl_paired.py runs/metarl-reacherpos-budget [--baseline erm]
+    python benchmarks/metarl_paired.py runs/metarl-reacherpos-budget [--baseline erm] [--last 3]
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
+from pdts.runs import RunDir
+
 KEYS = ("test_mean", "test_cvar0.5", "test_cvar0.7", "test_cvar0.9", "test_cvar0.95")
 
 
@@ -22,11 +27,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("root", type=Path)
     parser.add_argument("--baseline", default="erm")
+    parser.add_argument("--last", type=int, default=1,
+                        help="average each run over its last K meta-tests (default 1: the final)")
     args = parser.parse_args()
+    if args.last < 1:
+        parser.error(f"--last must be >= 1; got {args.last}")
     runs: dict[str, dict[int, dict]] = defaultdict(dict)
-    for path in sorted(args.root.rglob("result.json")):
+    for path in sorted(args.root.rglob("result.json")):  # finished runs only
         result = json.loads(path.read_text())
-        runs[result["label"]][int(result["seed"])] = result["final"]
+        evals = [r for r in RunDir(path.parent).read_metrics() if r.get("kind") == "eval"]
+        last = evals[-args.last:]
+        if len(last) < args.last:
+            parser.error(f"{path.parent} has {len(evals)} meta-tests, fewer than --last "
+                         f"{args.last}")
+        runs[result["label"]][int(result["seed"])] = {
+            key: sum(r[key] for r in last) / len(last) for key in KEYS}
     if args.baseline not in runs:
         print(f"no {args.baseline!r} runs under {args.root}: nothing to pair with")
         return
