@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the Meta-RL figures of docs/results/metarl.md (MAML-TRPO, paper Sec. 5.1).
-# Usage: bash benchmarks/metarl.sh [budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|report]...
+# Usage: bash benchmarks/metarl.sh [budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|fig3-reacher|report]...
 #   (default: budget speed report; the paper-budget steps are listed, not run by default)
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 # Each run uses one core; OMP/BLAS threads are pinned to 1.
@@ -62,6 +62,12 @@ for step in $steps; do
     fig3)    # paper Fig. 3: MPTS with a pool of 8 B on Walker2dVel concentrates (histogram)
       pdts grid walker2dvel --methods mpts pdts --seeds 0 1 2 --preset paper-methods \
         --set iterations=500 --set pool_size=160 --out metarl-walker2dvel-fig3 --resume ;;
+    fig3-reacher)  # Fig. 3's question on ReacherPos at the paper's budget: MPTS (library
+      # defaults) with a pool of 8 B = 160 instead of its default 40, seed 0, beside the full grid
+      # (about 21 min of one core); then benchmarks/task_concentration.py on metarl-reacherpos
+      pdts grid reacherpos --methods mpts --seeds 0 --backend serial --quiet --set eval_every=25 \
+        --set validation_tasks=0 --set pool_size=160 --tag pool8b --out metarl-reacherpos --resume
+      python "$REPO/benchmarks/task_concentration.py" metarl-reacherpos ;;
     report)
       for d in metarl-reacherpos-budget metarl-reacherpos metarl-walker2dvel metarl-walker2dvel-smoke \
                metarl-walker2dvel-budget metarl-walker2dvel-fig3; do
