@@ -11,7 +11,7 @@ fills the buffer past `learning_starts`, then times three things on it:
 
 Levers: network widths, minibatch size, n_envs (one update per transition: `gradient_steps =
 n_envs`, `train_freq=1`), and two ways to cut per-update overhead on CPU: PyTorch's fused Adam
-(`fused=True`, swapped into the actor's and critics' optimizers) and `nn.Module.compile()` (in
+(the benchmark's `td3.fused_adam` setting) and `nn.Module.compile()` (in
 place, so SB3's state_dict keys and checkpoints are unchanged) of the four networks. The learning
 rate does not change the cost of an update and is not measured. Rates are per CPU second of this
 process (the machine is shared) and per wall second. Prints a markdown table and the machine load
@@ -39,7 +39,6 @@ class Case:
     batch: int = 256
     n_envs: int = 1
     gradient_steps: int | None = None  # None: n_envs (one update per transition)
-    fused_adam: bool = False
     compile: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -57,8 +56,8 @@ CASES = [
     Case("64-64, 4 envs", (64, 64), 256, 4),
     Case("64-64, 10 envs", (64, 64), 256, 10),
     Case("256-256, 10 envs", (256, 256), 256, 10),
-    Case("64-64, fused Adam", (64, 64), fused_adam=True),
-    Case("256-256, fused Adam", (256, 256), fused_adam=True),
+    Case("64-64, fused Adam", (64, 64), extra={"td3.fused_adam": True}),
+    Case("256-256, fused Adam", (256, 256), extra={"td3.fused_adam": True}),
     Case("64-64, compiled", (64, 64), compile=True),
     Case("256-256, compiled", (256, 256), compile=True),
 ]
@@ -84,13 +83,9 @@ def build(case: Case) -> Any:
 
 
 def speed_up(exp: Any, case: Case) -> float:
-    """Apply the case's fusing levers; returns the seconds they took (compilation)."""
+    """Compile the networks if the case says so; returns the seconds it took."""
     model = exp.model
     t0 = time.perf_counter()
-    if case.fused_adam:
-        for net in (model.actor, model.critic):
-            lr = net.optimizer.param_groups[0]["lr"]
-            net.optimizer = torch.optim.Adam(net.parameters(), lr=lr, fused=True)
     if case.compile:
         for net in (model.actor, model.actor_target, model.critic, model.critic_target):
             net.compile()

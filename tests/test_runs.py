@@ -61,6 +61,32 @@ def test_resume_keeps_exactly_what_was_logged_before_the_checkpoint(tmp_path):
     assert resumed.finished and resumed.read_result() == {"done": True}
 
 
+def test_upgrade_lets_a_run_stored_without_a_new_setting_resume_and_keep_its_tie(tmp_path):
+    old = {"a": 1}
+    run = RunDir(tmp_path / "r")
+    run.start(old, resume=False)
+    run.log({"iteration": 0})
+    run.save_checkpoint({"iteration": 0})
+    run.close()
+    now = {"a": 1, "new": False}  # a setting added since, at the default the run ran with
+    with pytest.raises(pdts.InputDataError, match=r"new \(stored not set, given False\)"):
+        RunDir(run.path).start(now, resume=True)
+
+    def upgrade(stored):
+        return {"new": False, **stored}
+
+    resumed = RunDir(run.path)
+    assert resumed.start(now, resume=True, upgrade=upgrade) == {"iteration": 0}
+    resumed.save_checkpoint({"iteration": 1})
+    resumed.close()
+    assert json.loads(run.config_path.read_text()) == old  # the stored config is kept
+    again = RunDir(run.path)  # and the new checkpoint is tied to it, as before
+    assert again.start(old, resume=True) == {"iteration": 1}
+    again.close()
+    with pytest.raises(pdts.InputDataError, match=r"new \(stored False, given True\)"):
+        RunDir(run.path).start({"a": 1, "new": True}, resume=True, upgrade=upgrade)
+
+
 def test_resume_without_a_checkpoint_starts_the_metrics_over(tmp_path):
     # killed after the iteration-0 evaluation was logged but before the first checkpoint: the
     # resumed run evaluates iteration 0 again, so the old record must go

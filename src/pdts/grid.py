@@ -135,6 +135,8 @@ def plan(specs: list[RunSpec], resume: bool) -> tuple[list[RunSpec], list[dict[s
             f"`specs` must give every run its own folder; {clashes[0]} is used "
             f"{seen[clashes[0]]} times (a repeated method, seed or sweep value?)"
         )
+    from pdts.benchmarks.registry import get_benchmark
+
     todo, skipped, unfinished = [], [], []
     for spec in specs:
         config = json.loads(json.dumps(resolve_spec(spec)))
@@ -142,7 +144,8 @@ def plan(specs: list[RunSpec], resume: bool) -> tuple[list[RunSpec], list[dict[s
         if not run.started:
             todo.append(spec)
             continue
-        diff = config_diff(run.read_config(), config)
+        upgrade = get_benchmark(spec.benchmark).config_class.upgrade
+        diff = config_diff(upgrade(run.read_config()), config)
         if diff:
             raise InputDataError(
                 f"`{run.config_path}` must hold this command's configuration to continue or "

@@ -26,7 +26,7 @@ import os
 import pickle
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import torch
 
@@ -220,8 +220,13 @@ class RunDir:
             self.close()
 
     # ---------------------------------------------------------------- writing
-    def start(self, config: dict[str, Any], *, resume: bool) -> dict[str, Any] | None:
+    def start(self, config: dict[str, Any], *, resume: bool,
+              upgrade: Callable[[Any], Any] | None = None) -> dict[str, Any] | None:
         """Lock and prepare the directory; returns the checkpoint to resume from, if any.
+
+        `upgrade` maps the stored config to what it means today (settings added since, at
+        their defaults: `pdts.experiments.config.Section.upgrade`) before it is compared with
+        `config`; the run keeps its stored config.json and the checkpoints' tie to it.
 
         Raises:
             InputDataError: if the directory holds a run and `resume` is False, holds a run with
@@ -231,14 +236,15 @@ class RunDir:
         config = json.loads(json.dumps(config))  # compare and hash what is stored
         self.acquire()
         try:
-            return self._start(config, resume)
+            return self._start(config, resume, upgrade)
         except BaseException:
             self.close()
             raise
 
-    def _start(self, config: dict[str, Any], resume: bool) -> dict[str, Any] | None:
+    def _start(self, config: dict[str, Any], resume: bool,
+               upgrade: Callable[[Any], Any] | None) -> dict[str, Any] | None:
         self._remove_temp_files()
-        self._config_hash = digest = config_hash(config)
+        digest = config_hash(config)
         leftovers = [n for n in _RUN_FILES if (self.path / n).exists()]
         if leftovers and not resume:
             what = "a run" if self.started else f"files of a run ({', '.join(leftovers)})"
@@ -247,12 +253,15 @@ class RunDir:
                 "continue it or choose another directory"
             )
         if self.started:
-            diff = config_diff(self.read_config(), config)
+            stored = self.read_config()
+            diff = config_diff(upgrade(stored) if upgrade else stored, config)
             if diff:
                 raise InputDataError(
                     f"`config` must match the run being resumed in {self.path}; differs in "
                     f"{describe_diff(diff)}"
                 )
+            digest = config_hash(stored)  # what its checkpoints were, and will be, tied to
+        self._config_hash = digest
         checkpoint = self._resume_point(digest) if resume else None
         if checkpoint is None:
             for path in (self.metrics_path, self.checkpoint_path, self.result_path):

@@ -96,6 +96,21 @@ def test_paper_preset_runs_the_authors_env_and_update_rate():
     assert rates == {"paper-methods": 0.1, "paper": 1.0}  # per 10 transitions: 1 vs 10
 
 
+def test_fused_adam_reaches_every_optimizer_and_old_runs_read_as_unfused(tmp_path):
+    lunar = get_benchmark("lunarlander")
+    for fused in (False, True):
+        exp = _experiment(lunar, "erm", "default", **{"td3.fused_adam": fused})
+        policy = exp.model.policy
+        for optimizer in (policy.actor.optimizer, policy.critic.optimizer):
+            assert bool(optimizer.defaults.get("fused")) is fused
+        exp.close()
+    # a run stored before the setting existed is the unfused run, so --resume still skips it
+    config = lunar.resolve("erm", 0)
+    stored = json.loads(json.dumps(config))
+    del stored["td3"]["fused_adam"]
+    assert lunar.config_class.upgrade(stored) == config
+
+
 def test_default_preset_builds_samplers_with_library_defaults():
     pusher = get_benchmark("pusher")
     for method in ("pdts", "mpts"):

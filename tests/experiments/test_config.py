@@ -26,6 +26,30 @@ class Toy(RunConfig):
     inner: Inner = setting(Inner(), "a section")
 
 
+@dataclasses.dataclass(frozen=True)
+class Later(Section):
+    rate: float = setting(0.5, "a rate", above=0)
+    extra: int = setting(7, "added after runs were stored", minimum=0, added="2026-12-17")
+
+
+@dataclasses.dataclass(frozen=True)
+class Grown(RunConfig):
+    steps: int = setting(3, "a count", minimum=1)
+    fresh: bool = setting(False, "added later", added="2026-12-17")
+    later: Later = setting(Later(), "a section that gained a setting")
+
+
+def test_upgrade_fills_only_settings_marked_added_sections_included():
+    current = Grown.from_dict({}).to_dict()
+    stored = {k: v for k, v in current.items() if k != "fresh"}
+    stored["later"] = {"rate": 0.25}  # a stored value stays, the added one is filled in
+    assert Grown.upgrade(stored) == {**current, "later": {"rate": 0.25, "extra": 7}}
+    assert "fresh" not in stored and stored["later"] == {"rate": 0.25}  # input untouched
+    unmarked = {k: v for k, v in current.items() if k != "steps"}
+    assert "steps" not in Grown.upgrade(unmarked)  # only `added` settings have a known past
+    assert Grown.upgrade(current) == current
+
+
 def test_defaults_round_trip():
     config = Toy.from_dict({})
     assert Toy.from_dict(config.to_dict()) == config

@@ -98,7 +98,7 @@ class Benchmark(ABC):
         """Run to completion (continuing from a checkpoint if `resume`); returns the result."""
         typed = self.config_class.from_dict(config)
         return run(lambda: self.experiment(typed), typed.to_dict(), run_dir, resume=resume,
-                   progress=progress)
+                   progress=progress, upgrade=self.config_class.upgrade)
 
     def _check_sampler(self, config: RunConfig) -> None:
         try:

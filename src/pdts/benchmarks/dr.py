@@ -75,6 +75,10 @@ class TD3Config(Section):
                               "or from NumPy's global stream like SB3's buffers (the paper "
                               "presets: reproduces the published numbers)",
                               choices=("own", "sb3-global"))
+    # off by default, so that every stored run reads as it ran; docs/results/dr.md measures it
+    fused_adam: bool = setting(False, "torch's fused Adam kernel for actor and critics (faster "
+                               "updates at small widths; rounds differently from the loop)",
+                               added="2026-12-17")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -275,7 +279,9 @@ class DRExperiment:
                                            td3.action_noise_sigma * np.ones(act_dim)),
             replay_buffer_class=TaskReplayBuffer,
             replay_buffer_kwargs={"sb3_global_rng": td3.buffer_rng == "sb3-global"},
-            policy_kwargs={"net_arch": list(td3.net_arch)}, policy_delay=td3.policy_delay,
+            policy_kwargs={"net_arch": list(td3.net_arch),
+                           **({"optimizer_kwargs": {"fused": True}} if td3.fused_adam else {})},
+            policy_delay=td3.policy_delay,
             target_policy_noise=td3.target_policy_noise,
             target_noise_clip=td3.target_noise_clip, seed=_int_seed(s_model), device="cpu",
             verbose=0,

@@ -4,6 +4,10 @@ A benchmark's config is a `RunConfig` subclass. `from_dict` checks every value a
 field's type and range and raises `InputDataError` naming the key and the value, so a bad
 `--set` fails before anything is written. Sections (e.g. TD3's settings) are nested dataclasses;
 `sampler` stays a plain dict because its keys depend on the method (the sampler checks them).
+
+A setting added after runs were stored says so (`setting(..., added="2026-12-17")`), and its
+default must reproduce what those runs did: `upgrade` then reads a stored config that lacks it as
+having the default, so the run store and the grid still recognise, skip and resume those runs.
 """
 
 from __future__ import annotations
@@ -22,14 +26,17 @@ C = TypeVar("C", bound="Section")
 
 def setting(default: Any, help: str, *, minimum: float | None = None,
             maximum: float | None = None, above: float | None = None,
-            below: float | None = None, choices: tuple[Any, ...] | None = None) -> Any:
+            below: float | None = None, choices: tuple[Any, ...] | None = None,
+            added: str | None = None) -> Any:
     """A config field: its default, one line of help, and its allowed range.
 
     `minimum`/`maximum` are inclusive bounds, `above`/`below` exclusive ones; for lists they
-    bound every element. `choices` lists the allowed values.
+    bound every element. `choices` lists the allowed values. `added` (when, e.g. a date) marks
+    a setting introduced after runs were stored without it; its default must behave as those
+    runs did, because `Section.upgrade` fills it in for them.
     """
     meta = {"help": help, "minimum": minimum, "maximum": maximum, "above": above,
-            "below": below, "choices": choices}
+            "below": below, "choices": choices, "added": added}
     if isinstance(default, (list, dict, Section)):
         return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -65,6 +72,26 @@ class Section:
         return dataclasses.asdict(self)
 
     @classmethod
+    def upgrade(cls, stored: Any) -> Any:
+        """`stored` (a config as an older pdts wrote it) with each setting marked `added` that it
+        lacks filled in with its default, sections included; nothing else changes."""
+        if not isinstance(stored, dict):
+            return stored
+        out = dict(stored)
+        hints = typing.get_type_hints(cls)
+        defaults: dict[str, Any] | None = None
+        for f in dataclasses.fields(cls):
+            section = _section_type(hints[f.name])
+            if f.name in out:
+                if section is not None:
+                    out[f.name] = section.upgrade(out[f.name])
+            elif f.metadata.get("added") is not None:
+                if defaults is None:
+                    defaults = cls().to_dict()
+                out[f.name] = copy.deepcopy(defaults[f.name])
+        return out
+
+    @classmethod
     def describe(cls, defaults: dict[str, Any], prefix: str = "") -> list[dict[str, Any]]:
         """One `dict(name=, type=, default=, help=)` per setting, sections flattened."""
         hints = typing.get_type_hints(cls)
@@ -89,6 +116,13 @@ class RunConfig(Section):
     preset: str = setting("default", "preset the config was built from (set by `resolve`)")
     label: str = setting("", "name of the run in reports (default: the method)")
     sampler: dict[str, Any] = setting({}, "settings passed to the method's sampler")
+
+
+def _section_type(hint: Any) -> type[Section] | None:
+    """The `Section` class a field holds (optional or not), else None."""
+    if typing.get_origin(hint) in (Union, types.UnionType):
+        hint = next((a for a in typing.get_args(hint) if a is not type(None)), None)
+    return hint if isinstance(hint, type) and issubclass(hint, Section) else None
 
 
 def _type_name(hint: Any) -> str:

@@ -94,10 +94,11 @@ class Experiment(Protocol):
 
 
 def run(build: Callable[[], Experiment], config: dict[str, Any], run_dir: RunDir, *,
-        resume: bool = False, progress: Progress | None = None) -> dict[str, Any]:
+        resume: bool = False, progress: Progress | None = None,
+        upgrade: Callable[[Any], Any] | None = None) -> dict[str, Any]:
     """Run `build()` to the end of its budget in `run_dir` (continuing its checkpoint if
-    `resume`) and return the result that was written."""
-    checkpoint = run_dir.start(config, resume=resume)
+    `resume`) and return the result that was written. `upgrade`: see `RunDir.start`."""
+    checkpoint = run_dir.start(config, resume=resume, upgrade=upgrade)
     experiment = build()
     try:
         loop = _Loop(experiment, config, run_dir, progress)
