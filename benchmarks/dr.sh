@@ -5,7 +5,7 @@
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
 #                                       erm-search-report
 #                                       pusher-erm ergo-erm lunar-learn pusher-learn ergo-learn
-#   report
+#   report export
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
 OUT=${OUT:-runs}
@@ -97,6 +97,12 @@ PY
     report)
       for d in "$OUT"/dr-*; do  # directories with finished runs (the ERM search may have none)
         [ -n "$(find "$d" -name result.json -print -quit 2>/dev/null)" ] && pdts report "$d" > /dev/null
+      done ;;
+    export)  # the finished runs' result files (no checkpoints) into docs/results/runs/, to commit
+      repo=$(cd "$(dirname "$0")/.." && pwd)
+      for d in "$OUT"/dr-*; do
+        [ -n "$(find "$d" -name result.json -print -quit 2>/dev/null)" ] && \
+          pdts export "$d" "$repo/docs/results/runs/$(basename "$d")"
       done ;;
     *) echo "unknown step $step (see the usage line)"; exit 2 ;;
   esac

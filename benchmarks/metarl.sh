@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the Meta-RL figures of docs/results/metarl.md (MAML-TRPO, paper Sec. 5.1).
-# Usage: bash benchmarks/metarl.sh [budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|fig3-reacher|report]...
+# Usage: bash benchmarks/metarl.sh [budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|fig3-reacher|report|export]...
 #   (default: budget speed report; the paper-budget steps are listed, not run by default)
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 # Each run uses one core; OMP/BLAS threads are pinned to 1.
@@ -76,7 +76,12 @@ for step in $steps; do
           python "$REPO/benchmarks/metarl_paired.py" "$d" > "$d/paired.md"
         fi
       done ;;
-    *) echo "unknown step $step (budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|report)"
+    export)  # the finished runs' result files (no checkpoints) into docs/results/runs/, to commit
+      for d in metarl-reacherpos-budget metarl-reacherpos metarl-walker2dvel metarl-walker2dvel-smoke \
+               metarl-walker2dvel-budget metarl-walker2dvel-fig3; do
+        if [ -d "$d" ]; then pdts export "$d" "$REPO/docs/results/runs/$d"; fi
+      done ;;
+    *) echo "unknown step $step (budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|fig3-reacher|report|export)"
        exit 2 ;;
   esac
 done

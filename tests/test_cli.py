@@ -35,6 +35,7 @@ TINY = ["--set", "iterations=4", "eval_every=2", "test_tasks=10", "validation_ta
     (["grid", "sinusoid", "--methods", "erm", "--seeds", "x"], "argument --seeds: invalid int"),
     (["list", "sinusoidd"], "`benchmark` must be one of"),
     (["report", "nowhere"], "`dir` must be an existing directory"),
+    (["export", "nowhere", "dest"], "`src` must be an existing directory"),
 ])
 def test_bad_input_is_one_clear_line(argv, message, tmp_path, capsys):
     (tmp_path / "bad.json").write_text('{"iterations": 4,')
@@ -130,3 +131,13 @@ def test_report_uses_the_reporting_package(tmp_path, monkeypatch, capsys):
     assert calls == [(str(tmp_path), None, False, None)] and "| table |" in capsys.readouterr().out
     assert main(["report", str(tmp_path), "--rename", "a__x=1", "a", "--rename", "b", "a"]) == 0
     assert calls[-1][3] == {"a__x=1": "a", "b": "a"}
+
+
+def test_export_copies_finished_runs_and_names_the_unfinished(tmp_path, capsys):
+    assert main(["run", "sinusoid", "--method", "erm", "--quiet", "--out", str(tmp_path / "runs"),
+                 *TINY]) == 0
+    capsys.readouterr()
+    assert main(["export", str(tmp_path / "runs"), str(tmp_path / "copy")]) == 0
+    assert "exported 1 run(s)" in capsys.readouterr().out
+    assert RunDir(tmp_path / "copy" / "erm" / "seed0").finished
+    assert not (tmp_path / "copy" / "erm" / "seed0" / "checkpoint.pt").exists()

@@ -13,7 +13,7 @@ import torch
 import pdts
 from pdts.runs import (
     FILE_MODE, UNSET, RunDir, RunLockedError, RunStoreError, atomic_write_json, config_diff,
-    config_hash, describe_diff,
+    config_hash, describe_diff, export_runs,
 )
 
 
@@ -209,3 +209,48 @@ def test_metrics_shorter_than_the_checkpoint_says_are_reported(tmp_path):
     run.metrics_path.write_text("")
     with pytest.raises(pdts.InputDataError, match=rf"must hold at least the {size} bytes"):
         RunDir(run.path).start({"a": 1}, resume=True)
+
+
+def _finished_run(path, value=1.0):
+    run = RunDir(path)
+    run.start({"a": 1}, resume=False)
+    run.log({"iteration": 1, "v": value})
+    run.save_checkpoint({"iteration": 1})
+    run.finish({"final": value})
+    return run
+
+
+def test_export_copies_result_files_only_and_is_a_run_store_again(tmp_path):
+    _finished_run(tmp_path / "src" / "erm" / "seed0")
+    _finished_run(tmp_path / "src" / "pdts" / "seed0", 2.0)
+    unfinished = RunDir(tmp_path / "src" / "pdts" / "seed1")
+    unfinished.start({"a": 1}, resume=False)
+    unfinished.close()
+    done = export_runs(tmp_path / "src", tmp_path / "dest")
+    assert [str(p) for p in done.copied] == ["erm/seed0", "pdts/seed0"]
+    assert [str(p) for p in done.unfinished] == ["pdts/seed1"] and not done.unchanged
+    copy = tmp_path / "dest" / "pdts" / "seed0"
+    assert sorted(p.name for p in copy.iterdir()) == ["config.json", "metrics.jsonl", "result.json"]
+    assert RunDir(copy).finished and RunDir(copy).read_result() == {"final": 2.0}
+    assert not (tmp_path / "dest" / "pdts" / "seed1").exists()
+    again = export_runs(tmp_path / "src", tmp_path / "dest")  # idempotent
+    assert not again.copied and len(again.unchanged) == 2
+
+
+def test_export_never_replaces_a_different_result_silently(tmp_path):
+    _finished_run(tmp_path / "src" / "erm" / "seed0")
+    _finished_run(tmp_path / "other" / "erm" / "seed0", 5.0)
+    export_runs(tmp_path / "other", tmp_path / "dest")
+    with pytest.raises(pdts.InputDataError, match=r"already holds a different result for erm/seed0"):
+        export_runs(tmp_path / "src", tmp_path / "dest")
+    assert RunDir(tmp_path / "dest" / "erm" / "seed0").read_result() == {"final": 5.0}
+    assert export_runs(tmp_path / "src", tmp_path / "dest", overwrite=True).copied
+    assert RunDir(tmp_path / "dest" / "erm" / "seed0").read_result() == {"final": 1.0}
+
+
+def test_export_names_bad_directories(tmp_path):
+    with pytest.raises(pdts.InputDataError, match=r"`src` must be an existing directory"):
+        export_runs(tmp_path / "missing", tmp_path / "dest")
+    (tmp_path / "src").mkdir()
+    with pytest.raises(pdts.InputDataError, match=r"`dest` must lie outside `src`"):
+        export_runs(tmp_path / "src", tmp_path / "src" / "copy")

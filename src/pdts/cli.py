@@ -6,6 +6,7 @@
     pdts grid sinusoid --methods erm pdts --seeds 0 1 --out runs/quick --resume
     pdts grid sinusoid --methods pdts --seeds 0 1 2 --sweep gamma=0,0.5,1,2 --out runs/gamma
     pdts report runs/quick
+    pdts export runs/quick results/quick      # result files only, to commit or copy off
 """
 
 from __future__ import annotations
@@ -209,6 +210,18 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from pdts.runs import export_runs
+
+    done = export_runs(args.src, args.dest, overwrite=args.overwrite)
+    print(f"exported {len(done.copied)} run(s) to {args.dest}; {len(done.unchanged)} already "
+          f"there unchanged")
+    if done.unfinished:
+        print(f"left out {len(done.unfinished)} unfinished run(s): "
+              + ", ".join(str(p) for p in done.unfinished))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="pdts", description=__doc__, formatter_class=_Formatter)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -269,6 +282,15 @@ def build_parser() -> argparse.ArgumentParser:
                         default=None, help="report runs labelled OLD as NEW (repeatable; "
                         "merges runs of one configuration that ran under different labels)")
     report.set_defaults(func=cmd_report)
+
+    export = sub.add_parser("export", formatter_class=_Formatter,
+                            help="copy finished runs' result files (no checkpoints) elsewhere")
+    export.add_argument("src", help="directory of run directories (searched recursively)")
+    export.add_argument("dest", help="where the copies go, same relative paths (a run store "
+                                     "that `pdts report` reads)")
+    export.add_argument("--overwrite", action="store_true",
+                        help="replace runs in DEST whose files differ (refused otherwise)")
+    export.set_defaults(func=cmd_export)
     return parser
 
 

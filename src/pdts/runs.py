@@ -25,6 +25,7 @@ import json
 import os
 import pickle
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -402,5 +403,68 @@ class RunDir:
         return records
 
 
-__all__ = ["FILE_MODE", "UNSET", "RunDir", "RunLockedError", "RunStoreError", "atomic_write_bytes",
-           "atomic_write_json", "config_diff", "config_hash", "describe_diff", "read_json"]
+# what a finished run's report needs; result.json last, so an export cut off midway leaves a run
+# that reads as unfinished rather than one with a result and no metrics
+_RESULT_FILES = ("config.json", "metrics.jsonl", "result.json")
+
+
+@dataclass(frozen=True)
+class Export:
+    """What `export_runs` did: run folders (relative to the source) copied, already there with the
+    same files, and left out because they have no result yet."""
+
+    copied: list[Path]
+    unchanged: list[Path]
+    unfinished: list[Path]
+
+
+def export_runs(src: str | os.PathLike[str], dest: str | os.PathLike[str], *,
+                overwrite: bool = False) -> Export:
+    """Copy the result files of every finished run below `src` to the same place below `dest`.
+
+    Checkpoints and locks stay behind: the copy is what `pdts report` and the analysis scripts
+    read, small enough to commit or to ship off a machine that may be reclaimed, and a run store
+    again (the source runs are skipped as finished). Files are written atomically. A run already
+    in `dest` with other contents is refused unless `overwrite`, so an export never replaces a
+    result without a word.
+    """
+    src, dest = Path(src), Path(dest)
+    if not src.is_dir():
+        raise InputDataError(f"`src` must be an existing directory of runs; got {src}")
+    if dest.resolve() == src.resolve() or src.resolve() in dest.resolve().parents:
+        raise InputDataError(f"`dest` must lie outside `src`; got {dest} inside {src}")
+    copied, unchanged = [], []
+    finished = sorted(p.parent for p in src.rglob("result.json"))
+    unfinished = sorted(p.parent.relative_to(src) for p in src.rglob("config.json")
+                        if not (p.parent / "result.json").exists())
+    for run in finished:
+        rel = run.relative_to(src)
+        with _os_errors(run, "read"):
+            files = {name: (run / name).read_bytes() for name in _RESULT_FILES
+                     if (run / name).exists()}
+        target = dest / rel
+        stored = {name: (target / name).read_bytes() for name in _RESULT_FILES
+                  if (target / name).exists()}
+        if stored == files:
+            unchanged.append(rel)
+            continue
+        if (target / "result.json").exists() and not overwrite:
+            raise InputDataError(
+                f"`dest` already holds a different result for {rel} ({target}): pass "
+                "overwrite=True (`--overwrite`) to replace it, or export elsewhere")
+        if (target / "result.json").exists():  # first, so a cut-off overwrite reads unfinished
+            with _os_errors(target / "result.json", "remove"):
+                (target / "result.json").unlink()
+        for name in _RESULT_FILES:
+            if name in files:
+                atomic_write_bytes(target / name, files[name])
+            elif (target / name).exists():
+                with _os_errors(target / name, "remove"):
+                    (target / name).unlink()
+        copied.append(rel)
+    return Export(copied, unchanged, unfinished)
+
+
+__all__ = ["FILE_MODE", "UNSET", "Export", "RunDir", "RunLockedError", "RunStoreError",
+           "atomic_write_bytes", "atomic_write_json", "config_diff", "config_hash",
+           "describe_diff", "export_runs", "read_json"]
