@@ -83,7 +83,8 @@ def test_upgrade_lets_a_run_stored_without_a_new_setting_resume_and_keep_its_tie
     again = RunDir(run.path)  # and the new checkpoint is tied to it, as before
     assert again.start(old, resume=True) == {"iteration": 1}
     again.close()
-    with pytest.raises(pdts.InputDataError, match=r"new \(stored False, given True\)"):
+    with pytest.raises(pdts.InputDataError,
+                       match=r"new \(stored not set, so its default False, given True\)"):
         RunDir(run.path).start({"a": 1, "new": True}, resume=True, upgrade=upgrade)
 
 
@@ -241,7 +242,8 @@ def test_export_never_replaces_a_different_result_silently(tmp_path):
     _finished_run(tmp_path / "src" / "erm" / "seed0")
     _finished_run(tmp_path / "other" / "erm" / "seed0", 5.0)
     export_runs(tmp_path / "other", tmp_path / "dest")
-    with pytest.raises(pdts.InputDataError, match=r"already holds a different result for erm/seed0"):
+    with pytest.raises(pdts.InputDataError,
+                       match=r"already holds a different result for erm/seed0"):
         export_runs(tmp_path / "src", tmp_path / "dest")
     assert RunDir(tmp_path / "dest" / "erm" / "seed0").read_result() == {"final": 5.0}
     assert export_runs(tmp_path / "src", tmp_path / "dest", overwrite=True).copied

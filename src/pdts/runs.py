@@ -109,6 +109,25 @@ class _Unset:
 UNSET = _Unset()  # the side of a config diff where a key is missing
 
 
+class _Defaulted:
+    """A stored value that the stored file lacks: the setting was added later, and `upgrade`
+    read it as its default."""
+
+    def __init__(self, value: Any) -> None:
+        self.value = value
+
+    def __repr__(self) -> str:
+        return f"not set, so its default {self.value!r}"
+
+
+def _has_key(config: Any, dotted: str) -> bool:
+    for part in dotted.split("."):
+        if not isinstance(config, dict) or part not in config:
+            return False
+        config = config[part]
+    return True
+
+
 def config_diff(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, Any]]:
     """(dotted key, old value, new value) for every leaf where two configs differ."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -256,6 +275,8 @@ class RunDir:
         if self.started:
             stored = self.read_config()
             diff = config_diff(upgrade(stored) if upgrade else stored, config)
+            diff = [(key, old if old is UNSET or _has_key(stored, key) else _Defaulted(old), new)
+                    for key, old, new in diff]
             if diff:
                 raise InputDataError(
                     f"`config` must match the run being resumed in {self.path}; differs in "
