@@ -3,6 +3,7 @@
 # Usage: bash benchmarks/dr.sh [STEP]...   (default: lunar report)
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
+#                                       erm-search-cheap
 #                                       erm-search-report
 #                                       pusher-erm ergo-erm lunar-learn pusher-learn ergo-learn
 #   report export
@@ -61,6 +62,15 @@ for step in $steps; do
       pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[400,300]' --set td3.gamma=0.98 \
         --set td3.buffer_size=200000 --set td3.learning_starts=10000 --tag e400-zoo \
         --out "$OUT/dr-erm-search" --resume ;;
+    erm-search-cheap)  # the zoo entry's settings other than its width (gamma 0.98, 2e5 buffer,
+      # 1e4 learning starts) on the cheap widths, with fused Adam (about 13 % fewer CPU s per
+      # 64-64 update, measured 2026-12-18: 3.3 against 3.8 ms): does a landing need 400-300, or
+      # the exploration and horizon? About 25 and 45 CPU min per 3e5 steps; one core each
+      for net in 64,64 128,128; do
+        pdts grid lunarlander "${SEARCH[@]}" --set "td3.net_arch=[$net]" --set td3.gamma=0.98 \
+          --set td3.buffer_size=200000 --set td3.learning_starts=10000 --set td3.fused_adam=true \
+          --tag "f${net%%,*}-zoo" --out "$OUT/dr-erm-search" --resume
+      done ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
