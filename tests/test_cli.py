@@ -141,3 +141,18 @@ def test_export_copies_finished_runs_and_names_the_unfinished(tmp_path, capsys):
     assert "exported 1 run(s)" in capsys.readouterr().out
     assert RunDir(tmp_path / "copy" / "erm" / "seed0").finished
     assert not (tmp_path / "copy" / "erm" / "seed0" / "checkpoint.pt").exists()
+
+
+def test_a_reader_that_leaves_early_is_no_traceback():
+    # `pdts list | head -1`: the read end is closed before pdts writes, so its print fails with
+    # EPIPE; that is the reader's choice, not an error worth a traceback
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)
+    proc = subprocess.run([sys.executable, "-m", "pdts", "list"], stdout=write,
+                          stderr=subprocess.PIPE, text=True, timeout=120)
+    os.close(write)
+    assert proc.returncode == 141 and "Traceback" not in proc.stderr

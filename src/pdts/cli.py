@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
@@ -301,6 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     except PDTSError as exc:
         print(f"pdts: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `pdts ... | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second one at exit
+        return 141
     except OSError as exc:
         if exc.filename is None:  # not about a file the user named: a bug, keep the traceback
             raise
