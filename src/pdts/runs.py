@@ -424,6 +424,22 @@ class RunDir:
         return records
 
 
+def finished_runs(root: str | os.PathLike[str]) -> list[Path]:
+    """Run directories below `root` that hold a result (sorted)."""
+    return sorted(p.parent for p in Path(root).rglob("result.json"))
+
+
+def unfinished_runs(root: str | os.PathLike[str]) -> list[Path]:
+    """Run directories below `root` that were started but have no result yet (sorted)."""
+    return sorted(p.parent for p in Path(root).rglob("config.json")
+                  if not (p.parent / "result.json").exists())
+
+
+def _read_files(run: Path, names: tuple[str, ...]) -> dict[str, bytes]:
+    with _os_errors(run, "read"):
+        return {name: (run / name).read_bytes() for name in names if (run / name).exists()}
+
+
 # what a finished run's report needs; result.json last, so an export cut off midway leaves a run
 # that reads as unfinished rather than one with a result and no metrics
 _RESULT_FILES = ("config.json", "metrics.jsonl", "result.json")
@@ -455,18 +471,12 @@ def export_runs(src: str | os.PathLike[str], dest: str | os.PathLike[str], *,
     if dest.resolve() == src.resolve() or src.resolve() in dest.resolve().parents:
         raise InputDataError(f"`dest` must lie outside `src`; got {dest} inside {src}")
     copied, unchanged = [], []
-    finished = sorted(p.parent for p in src.rglob("result.json"))
-    unfinished = sorted(p.parent.relative_to(src) for p in src.rglob("config.json")
-                        if not (p.parent / "result.json").exists())
-    for run in finished:
+    unfinished = [run.relative_to(src) for run in unfinished_runs(src)]
+    for run in finished_runs(src):
         rel = run.relative_to(src)
-        with _os_errors(run, "read"):
-            files = {name: (run / name).read_bytes() for name in _RESULT_FILES
-                     if (run / name).exists()}
+        files = _read_files(run, _RESULT_FILES)
         target = dest / rel
-        stored = {name: (target / name).read_bytes() for name in _RESULT_FILES
-                  if (target / name).exists()}
-        if stored == files:
+        if _read_files(target, _RESULT_FILES) == files:
             unchanged.append(rel)
             continue
         if (target / "result.json").exists() and not overwrite:
@@ -488,4 +498,4 @@ def export_runs(src: str | os.PathLike[str], dest: str | os.PathLike[str], *,
 
 __all__ = ["FILE_MODE", "UNSET", "Export", "RunDir", "RunLockedError", "RunStoreError",
            "atomic_write_bytes", "atomic_write_json", "config_diff", "config_hash",
-           "describe_diff", "export_runs", "read_json"]
+           "describe_diff", "export_runs", "finished_runs", "read_json", "unfinished_runs"]

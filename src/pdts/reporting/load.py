@@ -18,7 +18,7 @@ from typing import Any
 
 from pdts.errors import InputDataError
 from pdts.reporting.schema import Metadata, read_metadata, record
-from pdts.runs import RunDir
+from pdts.runs import RunDir, finished_runs, unfinished_runs
 
 
 class ReportWarning(UserWarning):
@@ -68,13 +68,12 @@ def load_runs(root: str | Path) -> list[Run]:
     root = Path(root)
     if not root.is_dir():
         raise InputDataError(f"`dir` must be an existing directory of runs; got {root}")
-    return [read_run(p.parent) for p in sorted(root.rglob("result.json"))]
+    return [read_run(p) for p in finished_runs(root)]
 
 
 def pending(root: str | Path) -> list[Path]:
     """Run directories that were started but have no result yet."""
-    return sorted(p.parent for p in Path(root).rglob("config.json")
-                  if not (p.parent / "result.json").exists())
+    return unfinished_runs(root)
 
 
 def read_run(path: str | Path) -> Run:
