@@ -9,6 +9,9 @@ export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
 OUT=${OUT:-runs}
 REPO=$(cd "$(dirname "$0")/.." && pwd)
 METHODS=(erm drm gdrm mpts pdts)
+# the run trees the report and export steps look for below $OUT
+TREES=(metarl-reacherpos-budget metarl-reacherpos metarl-walker2dvel metarl-walker2dvel-smoke
+       metarl-walker2dvel-budget metarl-walker2dvel-fig3)
 steps=${*:-budget speed report}
 mkdir -p "$OUT"
 cd "$OUT"  # run directories are relative to $OUT
@@ -69,16 +72,14 @@ for step in $steps; do
         --set validation_tasks=0 --set pool_size=160 --tag pool8b --out metarl-reacherpos --resume
       python "$REPO/benchmarks/task_concentration.py" metarl-reacherpos ;;
     report)
-      for d in metarl-reacherpos-budget metarl-reacherpos metarl-walker2dvel metarl-walker2dvel-smoke \
-               metarl-walker2dvel-budget metarl-walker2dvel-fig3; do
+      for d in "${TREES[@]}"; do
         if [ -d "$d" ]; then
           pdts report "$d" > /dev/null
           python "$REPO/benchmarks/metarl_paired.py" "$d" > "$d/paired.md"
         fi
       done ;;
     export)  # the finished runs' result files (no checkpoints) into docs/results/runs/, to commit
-      for d in metarl-reacherpos-budget metarl-reacherpos metarl-walker2dvel metarl-walker2dvel-smoke \
-               metarl-walker2dvel-budget metarl-walker2dvel-fig3; do
+      for d in "${TREES[@]}"; do
         if [ -d "$d" ]; then pdts export "$d" "$REPO/docs/results/runs/$d"; fi
       done ;;
     *) echo "unknown step $step (budget|speed|iter-speed|full|walker|walker-smoke|walker-budget|fig3|fig3-reacher|report|export)"
