@@ -1,9 +1,11 @@
 """Speed of the core on this machine: selection, risk-model updates, scoring, whole runs.
 
 Run: python benchmarks/core_speed.py [--quick] [--sinusoid-iterations N] [--pool-only]
-(prints a markdown table; one torch thread). `--pool-only` times just the 10^6-pool rows, split
-into scoring and selection: run it under `PYTHONPATH=<another checkout>/src` too, interleaved,
-to compare two versions of the library side by side. Targets: selection B=16 of N=512 (d=2) < 1 ms;
+[--sinusoid-parts] (prints a markdown table; one torch thread). `--pool-only` times just the
+10^6-pool rows, split into scoring and selection: run it under `PYTHONPATH=<another
+checkout>/src` too, interleaved, to compare two versions of the library side by side.
+`--sinusoid-parts` times the default PDTS sampler's parts on the sinusoid's task space (B = 16,
+`sample()` then `update()` on synthetic risks, outside a run). Targets: selection B=16 of N=512 (d=2) < 1 ms;
 B=100 of N=6400 (d=8) < 50 ms; default PDTS scoring and selecting B=32 of a 10^6 pool (d=8)
 < 0.5 s (drawing the pool is timed on its own row); a default-preset sinusoid PDTS run <= 1.25x
 an ERM run, both measured here side by side (interleaved, best of `--repeats`).
@@ -48,14 +50,16 @@ def main() -> None:
     parser.add_argument("--pool-only", action="store_true",
                         help="only the default PDTS rows on a 10^6 pool, scoring and selection "
                              "apart")
+    parser.add_argument("--sinusoid-parts", action="store_true",
+                        help="only the default PDTS sampler's parts on the sinusoid's space")
     args = parser.parse_args()
     torch.set_num_threads(1)
     threadpool_limits(1)  # one BLAS thread too, as every pdts run uses (see pdts.grid.execute)
     rng = np.random.default_rng(0)
     reps = 3 if args.quick else 20
     rows = []
-    if args.pool_only:
-        rows += pool_rows(rng, split=True)
+    if args.pool_only or args.sinusoid_parts:
+        rows += pool_rows(rng, split=True) if args.pool_only else sinusoid_parts(rng)
         print_rows(rows)
         return
     for k, n, d, target, objective in [(16, 512, 2, 1e-3, "sum"), (100, 6400, 8, 50e-3, "min"),
@@ -128,6 +132,60 @@ def pool_rows(rng: np.random.Generator, split: bool = False) -> list[tuple]:
     if not split:
         rows.append(("default PDTS sample(): the same plus drawing the pool",
                      best_of(sampler.sample, 3), None, ""))
+    return rows
+
+
+def sinusoid_parts(rng: np.random.Generator, iterations: int = 2000, warmup: int = 300
+                   ) -> list[tuple]:
+    """Per-iteration time of the default PDTS sampler on the sinusoid's space, part by part.
+
+    The parts are timed by wrapping the library's functions for the duration (a profiler's own
+    overhead would swamp parts of tens of microseconds); nested parts are indented."""
+    from pdts.benchmarks.sinusoid import SINUSOID_SPACE
+    from pdts.risk_models import _kernel, random_features
+    from pdts import selection
+    spent: dict[str, float] = {}
+    sampler = pdts.make_sampler("pdts", SINUSOID_SPACE, batch_size=16, seed=0)
+    parts = [(random_features.RandomFeatureModel, "sample", "scoring (the posterior draw)"),
+             (_kernel.FourierFeatures, "evaluate", "  the pool's random features"),
+             (random_features.RandomFeatureModel, "_factor", "  Cholesky and mean weights"),
+             (selection, "select_diverse", "selection"),
+             (selection, "_greedy_min", "  the greedy"),
+             (selection, "_transform", "  the rank transform"),
+             (random_features.RandomFeatureModel, "update", "model update"),
+             (random_features, "fit_hyper", "  kernel refits (amortised)"),
+             (random_features.RandomFeatureModel, "predict_mean", "Pearson prediction"),
+             (type(SINUSOID_SPACE), "sample_pool", "drawing the pool")]
+
+    def timed(fn, label):
+        def wrapper(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - start
+        return wrapper
+
+    originals = [(owner, name, getattr(owner, name)) for owner, name, _ in parts]
+    for (owner, name, label), (_, _, fn) in zip(parts, originals):
+        setattr(owner, name, timed(fn, label))
+    try:
+        total = 0.0
+        for i in range(warmup + iterations):
+            if i == warmup:
+                spent.clear()
+            start = time.perf_counter()
+            tasks = sampler.sample()
+            sampler.update(tasks, np.sin(tasks).sum(1) + 0.1 * rng.normal(size=len(tasks)))
+            total += (time.perf_counter() - start) * (i >= warmup)
+    finally:
+        for owner, name, fn in originals:
+            setattr(owner, name, fn)
+    rows = [(f"sinusoid space, default PDTS sample() + update(), per iteration "
+             f"({iterations} after {warmup})", total / iterations, None,
+             f"pdts at {_code()}")]
+    rows += [(f"per iteration: {label}", spent.get(label, 0.0) / iterations, None, "")
+             for _, _, label in parts]
     return rows
 
 

@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import pdts
 from pdts.selection import select_exhaustive, subset_objective
@@ -279,3 +281,42 @@ def test_min_greedy_keeps_duplicated_points_out_once_picked():
     picks = pdts.select_diverse(points, scores, 12, 10.0, objective="min")
     assert sorted(picks.tolist()) == list(range(12))
     assert set(picks[:4] // 3) == {0, 1, 2, 3}  # the spread comes first
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 90), d=st.integers(1, 4), k=st.integers(1, 12), block=st.integers(1, 20),
+       gamma=st.sampled_from([0.0, 0.05, 0.5, 3.0]), seed=st.integers(0, 2**16),
+       coarse=st.booleans())
+def test_lazy_min_greedy_picks_as_the_plain_greedy(n, d, k, block, gamma, seed, coarse):
+    # blocks searched in order of stale bounds, picks folded late: the same picks as one block
+    # searched every round, ties included (coarse grids and scores make many); without ties,
+    # the same as the loop reference too (whose distance formula rounds differently on ties)
+    import pdts.selection as selection
+    rng = np.random.default_rng(seed)
+    points, scores = rng.random((n, d)), rng.normal(size=n)
+    if coarse:
+        points, scores = np.round(points, 1), np.round(scores, 0)
+    k = min(k, n)
+    picks = {}
+    for size in (block, n):
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(selection, "_BLOCK", size)
+            picks[size] = pdts.select_diverse(points, scores, k, gamma, objective="min")
+    np.testing.assert_array_equal(picks[block], picks[n])
+    if not coarse:
+        np.testing.assert_array_equal(
+            picks[n], reference_select_diverse(points, scores, k, gamma, objective="min"))
+
+
+def test_large_pool_min_greedy_leaves_its_inputs_alone_in_one_dimension():
+    # one dimension: the pool's transposed float32 copy could alias the caller's array
+    from pdts.selection import LARGE_POOL, _greedy_min
+    rng = np.random.default_rng(4)
+    points = rng.random((LARGE_POOL, 1)).astype(np.float32)
+    base = rng.random(LARGE_POOL).astype(np.float32)
+    kept_points, kept_base = points.copy(), base.copy()
+    picks = _greedy_min(points, base, 10, np.float32(0.5))
+    np.testing.assert_array_equal(points, kept_points)
+    np.testing.assert_array_equal(base, kept_base)
+    np.testing.assert_array_equal(
+        picks, _greedy_min(points.astype(np.float64), base.astype(np.float64), 10, 0.5))

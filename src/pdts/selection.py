@@ -201,10 +201,18 @@ _BLOCK = 16384
 
 
 def _greedy_min(points: np.ndarray, base: np.ndarray, k: int, weight: Any) -> np.ndarray:
-    """The "min" greedy. A candidate's value is `base + weight * min_j d_j` =
-    `min_j (base + weight * d_j)` (rounding is monotone, so the two agree exactly in floating
-    point): each round folds the newest pick's term into the running values with one
-    `minimum`, block by block, and finds the next pick in the same pass.
+    """The "min" greedy. A candidate's value is `base + weight * sqrt(min_j d2_j)` over the
+    squared distances `d2_j` to the picks, which equals the `min_j (base + weight * d_j)` of the
+    definition exactly (rounding is monotone): folding a pick into a block is one `minimum` on
+    its running squared distances, and the value is formed only when the block is searched.
+
+    Values only fall as picks are added, so a block's largest value when it was last searched
+    bounds it from then on (Minoux's lazy greedy): each round searches blocks in order of their
+    bounds and stops at the first whose bound is below the best value found, which is the
+    block-wise form of `argmax` over the pool: ties go to the lowest index. A block folds the
+    picks it missed in the order they were made, with the same operations, so its values are
+    bit-identical to folding every pick into every block (on a 10^6 pool in 8-d the later
+    rounds search a few of the 62 blocks).
 
     Float32 pools (`LARGE_POOL` or more) are read one dimension at a time (`p @ X^T` streams
     contiguous columns: 3x faster than per-row dot products at d = 8) and take `|.|` instead of
@@ -217,46 +225,59 @@ def _greedy_min(points: np.ndarray, base: np.ndarray, k: int, weight: Any) -> np
     sq_norms = np.einsum("nd,nd->n", points, points)
     # -2 x, so each round's product is -2 x.p directly: scaling by 2 is exact in binary
     # floating point, so the distances round exactly as |x|^2 - 2 x.p + |p|^2 computed in turn
-    cols = np.ascontiguousarray(-2.0 * points.T, dtype=dtype) if large else None
+    if large:  # transposed block by block: 2x faster than one strided copy of the pool
+        cols = np.empty((points.shape[1], n), dtype)
+        for start in range(0, n, _BLOCK):
+            np.multiply(points[start:start + _BLOCK].T, dtype(-2.0),
+                        out=cols[:, start:start + _BLOCK])
     rows = None if large else -2.0 * points
-    chosen = np.empty(k, dtype=np.int64)
-    pick = int(np.argmax(base))
-    value = np.full(n, np.inf, dtype)  # no pick has a distance term yet
+    picked = [int(np.argmax(base))]
+    base = np.array(base, dtype=dtype)  # own copy: a pick's base becomes -inf
+    near2 = np.full(n, np.inf, dtype)  # squared distance to the nearest pick folded in so far
     size = min(n, _BLOCK)
-    dist = np.empty(size, dtype)
-    # the views each round works on, sliced once: (offset, products source, |x|^2, base, value,
-    # distance buffer)
+    dist, val = np.empty(size, dtype), np.empty(size, dtype)
+    # the views each block works on, sliced once: (offset, products source, |x|^2, base,
+    # nearest squared distance, two buffers)
     blocks = [(start, cols[:, start:start + size] if large else rows[start:start + size],
                sq_norms[start:start + size], base[start:start + size],
-               value[start:start + size], dist[:min(size, n - start)])
+               near2[start:start + size], dist[:min(size, n - start)],
+               val[:min(size, n - start)])
               for start in range(0, n, size)]
+    bound = [math.inf] * len(blocks)  # each block's largest value when last searched
+    folded = [0] * len(blocks)  # how many of `picked` each block has folded in
+    order = every = range(len(blocks))
     zero, minus_inf = dtype(0.0), -np.inf
-    for t in range(k):
-        chosen[t] = pick
-        if t + 1 == k:
-            break
-        value[pick] = minus_inf  # min(-inf, .) keeps it out of every later round
-        p, p_sq = points[pick], sq_norms[pick]
-        best = minus_inf
-        for start, source, sq, b, v, d in blocks:
-            if large:
-                np.matmul(p, source, out=d)
-            else:
-                np.matmul(source, p, out=d)
-            d += sq
-            d += p_sq
-            if large:
-                np.abs(d, out=d)
-            else:
-                np.maximum(d, zero, out=d)  # rounding can dip just below 0
-            np.sqrt(d, out=d)
-            d *= weight
-            d += b
-            np.minimum(v, d, out=v)
+    while len(picked) < k:
+        base[picked[-1]] = minus_inf  # its value is -inf from now on
+        if len(blocks) > 1:  # sorting `every` with reverse=True keeps equal bounds in index order
+            order = sorted(every, key=bound.__getitem__, reverse=True)
+        best, pick = minus_inf, n
+        for b_i in order:
+            start, source, sq, b, near, d, v = blocks[b_i]
+            if bound[b_i] < best or (bound[b_i] == best and start > pick):
+                break  # no value in this block or a later one beats (or ties lower) the best
+            for j in picked[folded[b_i]:]:
+                if large:
+                    np.matmul(points[j], source, out=d)
+                else:
+                    np.matmul(source, points[j], out=d)
+                d += sq
+                d += sq_norms[j]
+                if large:
+                    np.abs(d, out=d)
+                else:
+                    np.maximum(d, zero, out=d)  # rounding can dip just below 0
+                np.minimum(near, d, out=near)
+            folded[b_i] = len(picked)
+            np.sqrt(near, out=v)
+            v *= weight
+            v += b
             i = int(v.argmax())
-            if v[i] > best:  # strict: the first maximum wins, as np.argmax over the pool
+            bound[b_i] = v[i]
+            if v[i] > best or (v[i] == best and start + i < pick):
                 best, pick = v[i], start + i
-    return chosen
+        picked.append(pick)
+    return np.asarray(picked, dtype=np.int64)
 
 
 def _box(points: np.ndarray, bounds: tuple[Any, Any] | None) -> tuple[np.ndarray, np.ndarray]:
