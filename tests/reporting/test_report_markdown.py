@@ -76,3 +76,34 @@ def test_code_table_names_the_commits_and_flags_a_mixed_row(tmp_path):
 def test_no_code_table_for_runs_without_provenance(tmp_path):
     old_runs(tmp_path)
     assert "Code each run finished on" not in _render(tmp_path)
+
+
+def test_steps_to_erm_best_average(tmp_path):
+    # erm's seed-mean curve: 0, 40, 50 (best 50 at step 2000); pdts reaches 50 at 1000, mpts
+    # never (its best is 45)
+    from synthetic_runs import RETURN_META, eval_record, write_run
+    curves = {"erm": [(0, 20), (30, 60), (50, 50)], "pdts": [(10, 30), (60, 80), (40, 40)],
+              "mpts": [(0, 0), (45, 45), (40, 40)]}
+    for label, per_seed in curves.items():
+        for seed in (0, 1):
+            evals = [eval_record("val", 1000 * k, float(v[seed]), 0.0)
+                     for k, v in enumerate(per_seed)]
+            write_run(tmp_path, "toy-return", label, seed, meta=RETURN_META, final=evals[-1],
+                      evals=evals)
+    text = _render(tmp_path)
+    assert ("Steps to erm's best average (`val_mean` averaged over seeds at each evaluation; "
+            "erm reaches 50.000 at 2000 env steps") in text
+    assert "| erm | 2000 | x1.00 |" in text
+    assert "| pdts | 1000 | x2.00 |" in text
+    assert "| mpts | not within 2000 | - |" in text
+
+
+def test_no_steps_table_without_erm_or_with_one_evaluation(tmp_path):
+    loss_runs(tmp_path)  # erm has three evaluations: a table
+    assert "Steps to erm's best average" in _render(tmp_path)
+    other = tmp_path / "one"
+    return_runs(other)  # two evaluations each, erm present
+    assert "Steps to erm's best average" in _render(other)
+    single = tmp_path / "single"
+    old_runs(single)  # one evaluation: nothing to time
+    assert "Steps to" not in _render(single)

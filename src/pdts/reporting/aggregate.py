@@ -226,6 +226,49 @@ def curve(runs: list[Run], key: str, kind: str = "eval") -> Curve:
     return Curve(x, values.mean(0), se)
 
 
+@dataclass(frozen=True)
+class StepsToBest:
+    """When each label's seed-mean curve first reaches the reference label's best value."""
+
+    reference: str
+    target: float  # the reference's best seed-mean value
+    reference_at: float  # the step of the reference's first evaluation at that value
+    at: dict[str, float | None]  # label -> first evaluation at or past `target` (None: never)
+    last: dict[str, float]  # label -> its last evaluation step
+
+    def speedup(self, label: str) -> float | None:
+        """`reference_at / at`: how many times fewer steps `label` needed (None: not reached,
+        or reached at the first evaluation, step 0)."""
+        at = self.at[label]
+        return None if at is None or at <= 0 else self.reference_at / at
+
+
+def steps_to_best(by_label: dict[str, list[Run]], key: str, higher_is_better: bool,
+                  reference: str = "erm") -> StepsToBest | None:
+    """The paper's "fewer steps to ERM's best average return" (Sec. 5.3), on evaluation curves.
+
+    The reference's best value is taken on its seed-mean curve of `key` (each evaluation point
+    averaged over seeds, as `curve` aligns them); every label's step is the first point of its
+    own seed-mean curve at or past that value, so the resolution is the evaluation interval.
+    None when the reference label is absent or has fewer than two evaluations.
+    """
+    if reference not in by_label:
+        return None
+    curves = {label: curve(runs, key) for label, runs in by_label.items()}
+    ref = curves[reference]
+    if len(ref) < 2:
+        return None
+    best = int(np.argmax(ref.mean) if higher_is_better else np.argmin(ref.mean))
+    target = float(ref.mean[best])
+    at: dict[str, float | None] = {}
+    for label, c in curves.items():
+        reached = np.flatnonzero(c.mean >= target if higher_is_better else c.mean <= target)
+        at[label] = float(c.x[reached[0]]) if reached.size else None
+    return StepsToBest(reference, target, float(ref.x[best]), at,
+                       {label: float(c.x[-1]) if len(c) else math.nan
+                        for label, c in curves.items()})
+
+
 def binned_curve(series: list[list[tuple[float, float]]], bins: int = 20) -> Curve:
     """Per-run means in `bins` equal bins up to the last step, then mean and s.e. over the runs
     that logged in each bin (s.e. 0 where only one did); empty bins are left out."""

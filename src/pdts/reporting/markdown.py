@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from pdts.reporting.aggregate import Cell, Groups, metric_columns, table
+from pdts.reporting.aggregate import Cell, Groups, metric_columns, steps_to_best, table
 from pdts.reporting.load import Run
 from pdts.reporting.schema import record
 
@@ -33,6 +33,7 @@ def render(root: Path, groups: Groups, waiting: list[Path], **bootstrap: Any) ->
             lines += [heading, ""] + _means(cells, columns, by_label, metric.higher_is_better)
             if any(cell.n > 1 for row in cells.values() for cell in row.values()):
                 lines += _intervals(cells, columns, metric.higher_is_better, **bootstrap)
+        lines += steps(by_label, metric.split, metric.higher_is_better, runs[0].meta.budget_unit)
         lines += timing(by_label)
         lines += code(by_label)
     if waiting:
@@ -106,6 +107,24 @@ def _interval(bounds: tuple[float, float]) -> str:
 def _average(values: Any) -> str:
     present = [float(v) for v in values if isinstance(v, (int, float))]
     return f"{np.mean(present):.0f}" if present else ""
+
+
+def steps(by_label: dict[str, list[Run]], split: str, higher: bool, unit: str) -> list[str]:
+    """Steps each method needed to reach ERM's best seed-mean average (`steps_to_best`)."""
+    key = f"{split}_mean"
+    found = steps_to_best(by_label, key, higher)
+    if found is None:
+        return []
+    lines = [f"Steps to {found.reference}'s best average (`{key}` averaged over seeds at each "
+             f"evaluation; {found.reference} reaches {found.target:.3f} at "
+             f"{found.reference_at:g} {unit}; resolution: the evaluation interval):", "",
+             f"| method | first evaluation at or past it ({unit}) | "
+             f"{found.reference}'s steps / these |", "|---|---|---|"]
+    for label in by_label:
+        at, ratio = found.at[label], found.speedup(label)
+        reached = f"{at:g}" if at is not None else f"not within {found.last[label]:g}"
+        lines.append(f"| {label} | {reached} | {'-' if ratio is None else f'x{ratio:.2f}'} |")
+    return lines + [""]
 
 
 def timing(by_label: dict[str, list[Run]]) -> list[str]:
