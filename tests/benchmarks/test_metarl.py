@@ -69,6 +69,28 @@ def test_bad_values_are_rejected_before_anything_runs(key, value):
         get_benchmark("reacherpos").resolve("erm", 0, overrides={key: value})
 
 
+def test_final_evals_beyond_the_budget_are_rejected_by_name():
+    with pytest.raises(InputDataError, match="`final_evals` must be <= iterations; got 5 > 4"):
+        get_benchmark("reacherpos").resolve("erm", 0,
+                                            overrides={"iterations": 4, "final_evals": 5})
+
+
+def test_final_evals_meta_test_after_each_of_the_last_iterations(tmp_path):
+    assert cli_main(cli_args("erm", tmp_path / "dense", extra=["final_evals=2"])) == 0
+    assert cli_main(cli_args("erm", tmp_path / "plain")) == 0
+    dense = RunDir(tmp_path / "dense" / "erm" / "seed0").read_metrics()
+    plain = RunDir(tmp_path / "plain" / "erm" / "seed0").read_metrics()
+    assert [r["iteration"] for r in dense if r["kind"] == "eval"] == [0, 2, 3, 4]
+    # evaluation does not touch the training streams: the same training, the same final test
+
+    def untimed(records, kind):
+        return [{k: v for k, v in r.items() if not k.endswith("_s")} for r in records
+                if r["kind"] == kind]
+
+    assert untimed(dense, "train") == untimed(plain, "train")
+    assert untimed(dense, "eval")[-1] == untimed(plain, "eval")[-1]
+
+
 def test_unknown_env_is_named():
     with pytest.raises(UnknownNameError, match="env_id"):
         get_benchmark("reacherpos").resolve("erm", 0, overrides={"env_id": "Nope-v0"})

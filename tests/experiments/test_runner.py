@@ -18,8 +18,8 @@ class Toy:
     """A weight that drifts down noisily; its per-task 'losses' are functions of the weight."""
 
     def __init__(self, budget=10, eval_every=4, log_every=3, granule=1, higher=False,
-                 selection="val_mean"):
-        self.schedule = Schedule(budget, eval_every, log_every)
+                 selection="val_mean", dense_tail=0):
+        self.schedule = Schedule(budget, eval_every, log_every, dense_tail)
         self.metric = Metric("toy loss", higher_is_better=higher, split="test")
         self.selection = selection
         self.granule = granule
@@ -95,6 +95,31 @@ def test_schedule_with_an_overshooting_counter(tmp_path):
     assert result["final"]["iteration"] == 12
 
 
+def test_dense_tail_evaluates_after_each_of_the_last_units(tmp_path):
+    toy, result, records = _run(tmp_path, budget=20, eval_every=8, log_every=5, dense_tail=4)
+    assert _at(records, "eval") == [0, 8, 16, 17, 18, 19, 20]
+    assert toy.steps == 20 and result["final"]["iteration"] == 20
+    # training is the same as without the extra evaluations
+    plain, _, _ = _run(tmp_path / "plain", budget=20, eval_every=8, log_every=5)
+    assert plain.w == toy.w
+
+
+def test_dense_tail_of_the_whole_budget_and_with_an_overshooting_counter(tmp_path):
+    _, _, records = _run(tmp_path / "all", budget=5, eval_every=4, log_every=5, dense_tail=5)
+    assert _at(records, "eval") == [0, 1, 2, 3, 4, 5]
+    _, _, records = _run(tmp_path / "coarse", budget=10, eval_every=4, log_every=5, granule=3,
+                         dense_tail=3)
+    assert _at(records, "eval") == [0, 6, 9, 12]
+
+
+def test_schedule_next_eval_is_the_regular_one_without_a_tail():
+    schedule = Schedule(250, 25, 1)
+    assert [schedule.next_eval(c) for c in (0, 24, 25, 240, 249)] == [25, 25, 50, 250, 250]
+    tail = Schedule(250, 25, 1, dense_tail=10)
+    assert [tail.next_eval(c) for c in (0, 225, 239, 240, 241, 249)] == [25, 241, 241, 241, 242,
+                                                                         250]
+
+
 def test_eval_record_summarises_every_split_with_the_metric_direction(tmp_path):
     for higher in (False, True):
         _, result, records = _run(tmp_path / str(higher), higher=higher)
@@ -136,9 +161,11 @@ def _without_timing(result):
     return {k: v for k, v in result.items() if k not in ("timing", "resumes")}
 
 
-@pytest.mark.parametrize("crash_at", [1, 2])
+@pytest.mark.parametrize("crash_at", [1, 2, 6])
 def test_resume_equals_an_uninterrupted_run(tmp_path, monkeypatch, crash_at):
-    _, full, full_records = _run(tmp_path / "full", budget=20, eval_every=4, log_every=3)
+    # crash 6 falls in the dense tail (evaluations 0 4 8 12 16 17 18 19 20)
+    _, full, full_records = _run(tmp_path / "full", budget=20, eval_every=4, log_every=3,
+                                 dense_tail=4)
 
     original = RunDir.save_checkpoint
     calls = []
@@ -152,10 +179,11 @@ def test_resume_equals_an_uninterrupted_run(tmp_path, monkeypatch, crash_at):
     monkeypatch.setattr(RunDir, "save_checkpoint", crash)
     cut = RunDir(tmp_path / "cut")
     with pytest.raises(KeyboardInterrupt):
-        run(lambda: Toy(budget=20, eval_every=4, log_every=3), CONFIG, cut)
+        run(lambda: Toy(budget=20, eval_every=4, log_every=3, dense_tail=4), CONFIG, cut)
     monkeypatch.setattr(RunDir, "save_checkpoint", original)
     assert not cut.finished
-    resumed = run(lambda: Toy(budget=20, eval_every=4, log_every=3), CONFIG, cut, resume=True)
+    resumed = run(lambda: Toy(budget=20, eval_every=4, log_every=3, dense_tail=4), CONFIG, cut,
+                  resume=True)
     assert resumed["resumes"] == 1
     assert _without_timing(resumed) == _without_timing(full)
     assert cut.read_metrics() == full_records

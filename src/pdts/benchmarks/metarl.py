@@ -6,7 +6,8 @@ tasks (20; DRM 40), each gets 20 support trajectories, one second-order inner st
 trajectories, the risk label (`pdts.benchmarks.metarl_tasks.risk_label`) goes to the sampler,
 and TRPO takes the weighted outer step (`pdts.metarl.maml_trpo`). The budget is the iteration.
 
-Evaluation every `eval_every` iterations (and at 0 and the end):
+Evaluation every `eval_every` iterations, after each of the last `final_evals` (and at 0 and
+the end):
 
 - ``test`` (the reported split; the authors' meta-test): `test_tasks` (100) fixed uniform tasks,
   20 support trajectories, one adaptation step, 20 query trajectories; the per-task mean query
@@ -41,7 +42,7 @@ from pdts.benchmarks.base import Benchmark
 from pdts.benchmarks.metarl_tasks import (
     LABELS, adapted_returns, grid_tasks, risk_label, uniform_tasks,
 )
-from pdts.errors import MissingDependencyError
+from pdts.errors import InputDataError, MissingDependencyError
 from pdts.experiments import Evaluation, Metric, RunConfig, Schedule, setting
 from pdts.experiments.runner import IterationCounted
 from pdts.metrics import cvar
@@ -90,6 +91,9 @@ class MetaRLConfig(RunConfig):
     warmup_iterations: int | None = setting(None, "uniform iterations (None: warmup_fraction x "
                                             "iterations)", minimum=0)
     eval_every: int = setting(10, "iterations between evaluations", minimum=1)
+    final_evals: int = setting(0, "also evaluate after each of the last K iterations (the "
+                               "paper's final numbers average its last 10 meta-tests)",
+                               minimum=0, added="2026-12-18")
     test_tasks: int = setting(100, "fixed meta-test tasks", minimum=1)
     test_trajectories: int = setting(20, "support and query trajectories per meta-test task",
                                      minimum=1)
@@ -102,6 +106,11 @@ class MetaRLConfig(RunConfig):
     log_every: int = setting(1, "iterations between train records", minimum=1)
     histogram_bins: int = setting(20, "bins per axis of the trained-task histogram (2-d)",
                                   minimum=1)
+
+    def check(self) -> None:
+        if self.final_evals > self.iterations:
+            raise InputDataError(f"`final_evals` must be <= iterations; got {self.final_evals} "
+                                 f"> {self.iterations}")
 
 
 class MetaRLBenchmark(Benchmark):
@@ -184,7 +193,8 @@ class MetaRLExperiment(IterationCounted):
         torch.set_num_threads(1)
         keep_freed_memory()  # the outer step page-faults its memory in again otherwise
         self.cfg = cfg
-        self.schedule = Schedule(cfg.iterations, cfg.eval_every, cfg.log_every)
+        self.schedule = Schedule(cfg.iterations, cfg.eval_every, cfg.log_every,
+                                 dense_tail=cfg.final_evals)
         self.family = _family(cfg.env_id)()
         self.space = self.family.task_space
         s_sampler, s_reset, s_action, s_model, s_warm = spawn(cfg.seed, 5)

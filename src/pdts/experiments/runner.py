@@ -4,7 +4,8 @@ An `Experiment` knows how to train up to a budget counter, how to evaluate, and 
 and restore its state. `run` does everything else, the same way for every benchmark:
 
 - evaluation at counter 0, then whenever the counter reaches the next multiple of
-  `eval_every`, and at the end of the budget; a checkpoint after each evaluation;
+  `eval_every`, after every unit of the last `dense_tail` units of the budget, and at the end
+  of the budget; a checkpoint after each evaluation;
 - a train record whenever the counter reaches the next multiple of `log_every`;
 - model selection on the experiment's `selection` key (direction from its metric);
 - the result of contract 3 (`docs/architecture.md`), written by `RunDir.finish`.
@@ -36,11 +37,24 @@ class Metric:
 
 @dataclasses.dataclass(frozen=True)
 class Schedule:
-    """Budget and the evaluation/log periods, all in the experiment's budget unit."""
+    """Budget and the evaluation/log periods, all in the experiment's budget unit.
+
+    `dense_tail` adds an evaluation after each of the budget's last `dense_tail` units, so that
+    a final score can average several evaluations (the paper's Meta-RL numbers average the
+    meta-tests of the last 10 iterations); 0 keeps the regular schedule alone.
+    """
 
     budget: int
     eval_every: int
     log_every: int
+    dense_tail: int = 0
+
+    def next_eval(self, counter: int) -> int:
+        """The counter at which the evaluation after `counter` is due."""
+        regular = (counter // self.eval_every + 1) * self.eval_every
+        if not self.dense_tail:
+            return regular
+        return min(regular, max(counter + 1, self.budget - self.dense_tail + 1))
 
 
 @dataclasses.dataclass
@@ -133,7 +147,7 @@ class _Loop:
                  progress: Progress | None) -> None:
         self.exp, self.config, self.run_dir, self.progress = experiment, config, run_dir, progress
         self.schedule = experiment.schedule
-        self.next_eval = self.schedule.eval_every
+        self.next_eval = self.schedule.next_eval(0)
         self.best: dict[str, Any] | None = None
         self.last_eval: dict[str, Any] | None = None
         self.last_per_task: list[float] = []
@@ -174,7 +188,7 @@ class _Loop:
                 self.run_dir.log({"iteration": counter, "kind": "train", **exp.train_record()})
             if counter >= self.next_eval or counter >= sched.budget:
                 self._evaluate()
-                self.next_eval = (counter // sched.eval_every + 1) * sched.eval_every
+                self.next_eval = sched.next_eval(counter)
                 self._checkpoint()
             if self.progress is not None:
                 self.progress(min(counter, sched.budget), sched.budget)
