@@ -24,7 +24,7 @@ LEARN_NET=${LEARN_NET:-[64,64]}
 LUNAR_LEARN_STEPS=${LUNAR_LEARN_STEPS:-300000}
 PUSHER_LEARN_STEPS=${PUSHER_LEARN_STEPS:-300000}
 ERGO_LEARN_STEPS=${ERGO_LEARN_STEPS:-300000}
-LEARN_SEEDS=(0 1 2 3 4)
+read -r -a LEARN_SEEDS <<< "${LEARN_SEEDS:-0 1 2 3 4}"  # e.g. LEARN_SEEDS="0 1 2"
 # the ERM search: 1 seed, evaluation every 2.5e4 steps on the 100 validation tasks, 1 episode each
 SEARCH=(--methods erm --seeds 0 --backend serial --set total_steps=300000
         --set eval_every_steps=25000 --set eval_episodes=1 "${LEARN[@]}")
@@ -95,15 +95,15 @@ PY
     lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 10.5 CPU h (dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
-        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-lunar-learn" --resume ;;
+        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-lunar-learn-$LUNAR_LEARN_STEPS" --resume ;;
     pusher-learn)  # 25 runs x 3e5 steps: about 10 CPU h (assumed as LunarLander's)
       pdts grid pusher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$PUSHER_LEARN_STEPS" \
-        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-pusher-learn" --resume ;;
+        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-pusher-learn-$PUSHER_LEARN_STEPS" --resume ;;
     ergo-learn)  # 25 runs x 3e5 steps: about 10 CPU h (assumed as LunarLander's)
       pdts grid ergoreacher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$ERGO_LEARN_STEPS" \
-        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-ergo-learn" --resume ;;
+        --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-ergo-learn-$ERGO_LEARN_STEPS" --resume ;;
     report)
       for d in "$OUT"/dr-*; do  # directories with finished runs (the ERM search may have none)
         [ -n "$(find "$d" -name result.json -print -quit 2>/dev/null)" ] && pdts report "$d" > /dev/null
