@@ -107,3 +107,15 @@ def test_no_steps_table_without_erm_or_with_one_evaluation(tmp_path):
     single = tmp_path / "single"
     old_runs(single)  # one evaluation: nothing to time
     assert "Steps to" not in _render(single)
+
+
+def test_success_rate_is_a_column_and_higher_is_best_even_for_a_loss(tmp_path):
+    from synthetic_runs import LOSS_META, eval_record, write_run
+    for label, success in (("erm", 0.5), ("pdts", 0.75)):
+        final = {**eval_record("test", 10, 1.0 if label == "erm" else 2.0, 3.0),
+                 "test_success": success}
+        write_run(tmp_path, "toy-loss", label, 0, meta=LOSS_META, final=final)
+    text = _render(tmp_path)
+    assert "| method | seeds | mean | cvar0.5 | cvar0.9 | success | evaluations |" in text
+    assert "| erm | 1 | **1.000** | **2.000** | **3.000** | 0.500 |" in text
+    assert "| pdts | 1 | 2.000 | **2.000** | **3.000** | **0.750** |" in text

@@ -119,16 +119,19 @@ def _alpha(column: str) -> float:
 
 
 def metric_columns(runs: list[Run], source: str = "final") -> list[str]:
-    """`<split>_mean` and every `<split>_cvar<alpha>` that all runs' `source` records share."""
+    """`<split>_mean`, every `<split>_cvar<alpha>` and `<split>_success` (the fraction of
+    successful episodes, where a benchmark defines success) that all runs' `source` records
+    share."""
     split = runs[0].meta.metric.split
-    pattern = re.compile(rf"{re.escape(split)}_(mean|cvar\d*\.?\d+)$")
+    pattern = re.compile(rf"{re.escape(split)}_(mean|success|cvar\d*\.?\d+)$")
     keys = [{k for k in (record(r.result, source) or {}) if pattern.match(k)} for r in runs]
     shared = set.intersection(*keys) if keys else set()
     if shared != set.union(*keys):
         warn(f"runs of {runs[0].benchmark} logged different metrics in their {source} "
              f"evaluation; only the shared ones are tabled: {sorted(shared)}")
     cvars = sorted((k for k in shared if "cvar" in k), key=_alpha)
-    return ([f"{split}_mean"] if f"{split}_mean" in shared else []) + cvars
+    return ([f"{split}_mean"] if f"{split}_mean" in shared else []) + cvars + (
+        [f"{split}_success"] if f"{split}_success" in shared else [])
 
 
 def headline(columns: list[str]) -> list[str]:

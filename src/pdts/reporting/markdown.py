@@ -48,8 +48,9 @@ def _short(column: str) -> str:
 
 
 def _best(cells: dict[str, dict[str, Cell]], column: str, higher: bool, attr: str) -> float:
+    """The best value of `column`: in the metric's direction, except a success rate (higher)."""
     values = [getattr(row[column], attr) for row in cells.values()]
-    return max(values) if higher else min(values)
+    return max(values) if higher or column.endswith("_success") else min(values)
 
 
 def _bold(text: str, value: float, best: float) -> str:
