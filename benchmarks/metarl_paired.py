@@ -1,4 +1,4 @@
-"""Paired comparison of Meta-RL runs: each method minus ERM on the same seed.
+"""Paired comparison of runs: each method minus ERM on the same seed (Meta-RL, DR, any tree).
 
 Every method of a seed starts from the same policy and meets the same meta-test tasks, so
 per-seed differences remove the (large) spread between initialisations that the unpaired
@@ -20,7 +20,8 @@ from pathlib import Path
 
 from pdts.runs import RunDir
 
-KEYS = ("test_mean", "test_cvar0.5", "test_cvar0.7", "test_cvar0.9", "test_cvar0.95")
+CANDIDATES = ("test_mean", "test_cvar0.5", "test_cvar0.7", "test_cvar0.9", "test_cvar0.95",
+              "test_success")
 
 
 def main() -> None:
@@ -32,7 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.last < 1:
         parser.error(f"--last must be >= 1; got {args.last}")
-    runs: dict[str, dict[int, dict]] = defaultdict(dict)
+    found: list[tuple[dict, list[dict]]] = []
     for path in sorted(args.root.rglob("result.json")):  # finished runs only
         result = json.loads(path.read_text())
         evals = [r for r in RunDir(path.parent).read_metrics() if r.get("kind") == "eval"]
@@ -40,21 +41,30 @@ def main() -> None:
         if len(last) < args.last:
             parser.error(f"{path.parent} has {len(evals)} meta-tests, fewer than --last "
                          f"{args.last}")
+        found.append((result, last))
+    # the metrics every run logs (Meta-RL adds CVaR_0.95, DR success rates where defined)
+    keys = [k for k in CANDIDATES if all(k in r for _, last in found for r in last)]
+    runs: dict[str, dict[int, dict]] = defaultdict(dict)
+    for result, last in found:
         runs[result["label"]][int(result["seed"])] = {
-            key: sum(r[key] for r in last) / len(last) for key in KEYS}
+            key: sum(r[key] for r in last) / len(last) for key in keys}
     if args.baseline not in runs:
         print(f"no {args.baseline!r} runs under {args.root}: nothing to pair with")
         return
     base = runs[args.baseline]
-    print("| method | paired seeds | " + " | ".join(k.replace("test_", "") for k in KEYS)
-          + " | CVaR_0.9 vs " + args.baseline + " |")
-    print("|---|---|" + "---|" * (len(KEYS) + 1))
+    # two relative columns: the per-seed average (how metarl.md reads it) and the difference of
+    # the paired means over the baseline's mean, which stays meaningful when the baseline's
+    # CVaR is near 0 on some seed (returns that cross zero, as on ErgoReacher)
+    print("| method | paired seeds | " + " | ".join(k.replace("test_", "") for k in keys)
+          + " | CVaR_0.9 vs " + args.baseline + " (per seed) | CVaR_0.9 vs " + args.baseline
+          + " (of the means) |")
+    print("|---|---|" + "---|" * (len(keys) + 2))
     for label in sorted(runs):
         seeds = sorted(set(runs[label]) & set(base))
         if label == args.baseline or not seeds:
             continue
         cells = []
-        for key in KEYS:
+        for key in keys:
             diffs = [runs[label][s][key] - base[s][key] for s in seeds]
             mean = sum(diffs) / len(diffs)
             se = (math.sqrt(sum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1))
@@ -63,8 +73,11 @@ def main() -> None:
         rel = [(runs[label][s]["test_cvar0.9"] - base[s]["test_cvar0.9"])
                / abs(base[s]["test_cvar0.9"]) for s in seeds]
         wins = sum(r > 0 for r in rel)
+        base_mean = sum(base[s]["test_cvar0.9"] for s in seeds) / len(seeds)
+        gain = sum(runs[label][s]["test_cvar0.9"] for s in seeds) / len(seeds) - base_mean
         print(f"| {label} | {len(seeds)} | " + " | ".join(cells)
-              + f" | {100 * sum(rel) / len(rel):+.1f}% (better on {wins}/{len(seeds)}) |")
+              + f" | {100 * sum(rel) / len(rel):+.1f}% (better on {wins}/{len(seeds)}) | "
+              + f"{100 * gain / abs(base_mean):+.1f}% |")
 
 
 if __name__ == "__main__":
