@@ -18,7 +18,7 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-from pdts.runs import RunDir
+from pdts.runs import RunDir, finished_runs
 
 CANDIDATES = ("test_mean", "test_cvar0.5", "test_cvar0.7", "test_cvar0.9", "test_cvar0.95",
               "test_success")
@@ -34,12 +34,12 @@ def main() -> None:
     if args.last < 1:
         parser.error(f"--last must be >= 1; got {args.last}")
     found: list[tuple[dict, list[dict]]] = []
-    for path in sorted(args.root.rglob("result.json")):  # finished runs only
-        result = json.loads(path.read_text())
-        evals = [r for r in RunDir(path.parent).read_metrics() if r.get("kind") == "eval"]
+    for run in finished_runs(args.root):  # the run store's own discovery
+        result = json.loads((run / "result.json").read_text())
+        evals = [r for r in RunDir(run).read_metrics() if r.get("kind") == "eval"]
         last = evals[-args.last:]
         if len(last) < args.last:
-            parser.error(f"{path.parent} has {len(evals)} meta-tests, fewer than --last "
+            parser.error(f"{run} has {len(evals)} meta-tests, fewer than --last "
                          f"{args.last}")
         found.append((result, last))
     # the metrics every run logs (Meta-RL adds CVaR_0.95, DR success rates where defined)
