@@ -5,7 +5,8 @@
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
 #                                       erm-search-cheap
 #                                       erm-search-report
-#                                       pusher-erm ergo-erm lunar-learn pusher-learn ergo-learn
+#                                       pusher-erm pusher-erm-noise pusher-erm-long ergo-erm
+#                                       lunar-learn pusher-learn ergo-learn
 #   report export
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
@@ -92,6 +93,14 @@ PY
       bench=${step%-erm}; [ "$bench" = ergo ] && bench=ergoreacher
       pdts grid "$bench" "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --tag "$bench" \
         --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-noise)  # pusher-erm learns slowly (dr.md): the arm must find the puck before any
+      # reward moves, so try wider exploration, Gaussian noise 0.3 instead of 0.1; 1 seed, 3e5 steps
+      pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --set td3.action_noise_sigma=0.3 \
+        --tag pusher-n03 --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-long)  # when does ERM learn Pusher at this schedule? 1 seed, 1e6 steps (half the
+      # paper's 2e6), evaluation every 5e4 steps; about 95 min of one quiet core
+      pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --set total_steps=1000000 \
+        --set eval_every_steps=50000 --tag pusher-1m --out "$OUT/dr-erm-search" --resume ;;
     lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 10.5 CPU h (dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \

@@ -119,3 +119,24 @@ def test_success_rate_is_a_column_and_higher_is_best_even_for_a_loss(tmp_path):
     assert "| method | seeds | mean | cvar0.5 | cvar0.9 | success | evaluations |" in text
     assert "| erm | 1 | **1.000** | **2.000** | **3.000** | 0.500 |" in text
     assert "| pdts | 1 | 2.000 | **2.000** | **3.000** | **0.750** |" in text
+
+
+def test_risk_model_pcc_table_averages_each_run_then_the_seeds(tmp_path):
+    from synthetic_runs import LOSS_META, eval_record, write_run
+    final = eval_record("test", 20, 1.0, 2.0)
+    # pdts: run means 0.2 and 0.4 (mean 0.3, s.e. 0.1); last records 0.3 and 0.5
+    for seed, values in enumerate(([0.1, 0.3], [0.3, float("nan"), 0.5])):
+        write_run(tmp_path, "toy-loss", "pdts", seed, meta=LOSS_META, final=final,
+                  train=[{"iteration": 5 * (i + 1), "kind": "train", "pearson": v}
+                         for i, v in enumerate(values)])
+    write_run(tmp_path, "toy-loss", "erm", 0, meta=LOSS_META, final=final,
+              train=[{"iteration": 5, "kind": "train", "loss": 1.0}])
+    text = _render(tmp_path)
+    assert "| method | seeds | over the run | last record |" in text
+    assert "| pdts | 2 | 0.300 ± 0.100 | 0.400 ± 0.100 |" in text
+    assert "| erm | 1 |" not in text.split("over the run | last record |")[1].split("\n\n")[0]
+
+
+def test_no_pcc_table_without_pearson_records(tmp_path):
+    old_runs(tmp_path)
+    assert "Pearson correlation" not in _render(tmp_path)

@@ -203,7 +203,8 @@ class Curve:
         return int(self.x.size)
 
 
-def _series(runs: list[Run], key: str, kind: str) -> list[list[tuple[float, float]]]:
+def run_series(runs: list[Run], key: str, kind: str) -> list[list[tuple[float, float]]]:
+    """Per run with any, its (iteration, value) pairs of `key` in its `kind` records."""
     return [s for s in ([(r["iteration"], r[key]) for r in run.metrics
                          if r.get("kind") == kind and key in r and "iteration" in r]
                         for run in runs) if s]
@@ -217,7 +218,7 @@ def curve(runs: list[Run], key: str, kind: str = "eval") -> Curve:
     ("train" records) that runs log at different steps are averaged in common bins instead.
     Runs without records of `key` are left out (load warned about them).
     """
-    series = _series(runs, key, kind)
+    series = run_series(runs, key, kind)
     if kind == "train" and len({tuple(i for i, _ in s) for s in series}) > 1:
         return binned_curve(series)
     n = min((len(s) for s in series), default=0)

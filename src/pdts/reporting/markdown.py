@@ -10,7 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from pdts.reporting.aggregate import Cell, Groups, metric_columns, steps_to_best, table
+from pdts.reporting.aggregate import (
+    Cell, Groups, mean_se, metric_columns, run_series, steps_to_best, table,
+)
 from pdts.reporting.load import Run
 from pdts.reporting.schema import record
 
@@ -34,6 +36,7 @@ def render(root: Path, groups: Groups, waiting: list[Path], **bootstrap: Any) ->
             if any(cell.n > 1 for row in cells.values() for cell in row.values()):
                 lines += _intervals(cells, columns, metric.higher_is_better, **bootstrap)
         lines += steps(by_label, metric.split, metric.higher_is_better, runs[0].meta.budget_unit)
+        lines += risk_model_pcc(by_label)
         lines += timing(by_label)
         lines += code(by_label)
     if waiting:
@@ -98,7 +101,11 @@ def _intervals(cells: dict[str, dict[str, Cell]], columns: list[str], higher: bo
 
 
 def _mean_se(cell: Cell) -> str:
-    return f"{cell.mean:.3f}" if math.isnan(cell.se) else f"{cell.mean:.3f} ± {cell.se:.3f}"
+    return _plain(cell.mean, cell.se)
+
+
+def _plain(mean: float, se: float) -> str:
+    return f"{mean:.3f}" if math.isnan(se) else f"{mean:.3f} ± {se:.3f}"
 
 
 def _interval(bounds: tuple[float, float]) -> str:
@@ -126,6 +133,30 @@ def steps(by_label: dict[str, list[Run]], split: str, higher: bool, unit: str) -
         reached = f"{at:g}" if at is not None else f"not within {found.last[label]:g}"
         lines.append(f"| {label} | {reached} | {'-' if ratio is None else f'x{ratio:.2f}'} |")
     return lines + [""]
+
+
+def risk_model_pcc(by_label: dict[str, list[Run]]) -> list[str]:
+    """The risk model's Pearson correlation, from the `pearson` of each run's train records.
+
+    Per run, the mean over its records (the whole run) and its last record (the model at the
+    end); then mean ± s.e. over seeds. Methods without a risk model log none and are left out.
+    """
+    rows = []
+    for label, runs in by_label.items():
+        series = [[float(v) for _, v in s if math.isfinite(v)]
+                  for s in run_series(runs, "pearson", "train")]
+        series = [s for s in series if s]
+        if series:
+            cells = [_plain(*mean_se([np.mean(s) for s in series])),
+                     _plain(*mean_se([s[-1] for s in series]))]
+            rows.append(f"| {label} | {len(series)} | " + " | ".join(cells) + " |")
+    if not rows:
+        return []
+    return ["Risk model's Pearson correlation of predicted and realised risk on each batch "
+            "before it is trained on (`pearson` in the train records; per run the mean over "
+            "its records, and its last record; mean ± s.e. over seeds):", "",
+            "| method | seeds | over the run | last record |", "|---|---|---|---|",
+            *rows, ""]
 
 
 def timing(by_label: dict[str, list[Run]]) -> list[str]:
