@@ -6,7 +6,7 @@
 #                                       erm-search-cheap
 #                                       erm-search-report
 #                                       pusher-erm pusher-erm-noise pusher-erm-long ergo-erm
-#                                       lunar-learn pusher-learn ergo-learn
+#                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
 #   report export
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
@@ -113,6 +113,13 @@ PY
       pdts grid ergoreacher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$ERGO_LEARN_STEPS" \
         --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-ergo-learn-$ERGO_LEARN_STEPS" --resume ;;
+    ergo-learn-defaults)  # the library's sampler defaults on the ergo-learn grid's TD3 (its SB3-global
+      # replay stream too, so each run pairs with that grid's ERM run of the same seed); labels
+      # pdts__lib, mpts__lib in the same tree; about 9 min of one core per run
+      pdts grid ergoreacher --preset default --methods pdts mpts --seeds "${LEARN_SEEDS[@]}" \
+        "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set td3.buffer_rng=sb3-global \
+        --set "total_steps=$ERGO_LEARN_STEPS" --set eval_every_steps=25000 --set eval_episodes=2 \
+        --tag lib --out "$OUT/dr-ergo-learn-$ERGO_LEARN_STEPS" --resume ;;
     report)
       for d in "$OUT"/dr-*; do  # directories with finished runs (the ERM search may have none)
         [ -n "$(find "$d" -name result.json -print -quit 2>/dev/null)" ] && pdts report "$d" > /dev/null
