@@ -24,7 +24,7 @@ LEARN=(--set td3.gradient_steps=10 --set td3.learning_rate=0.001)
 LEARN_NET=${LEARN_NET:-[64,64]}
 LUNAR_LEARN_STEPS=${LUNAR_LEARN_STEPS:-300000}
 PUSHER_LEARN_STEPS=${PUSHER_LEARN_STEPS:-300000}
-ERGO_LEARN_STEPS=${ERGO_LEARN_STEPS:-300000}
+ERGO_LEARN_STEPS=${ERGO_LEARN_STEPS:-100000}  # ERM success 0.84 at 1e5 (dr.md)
 read -r -a LEARN_SEEDS <<< "${LEARN_SEEDS:-0 1 2 3 4}"  # e.g. LEARN_SEEDS="0 1 2"
 # the ERM search: 1 seed, evaluation every 2.5e4 steps on the 100 validation tasks, 1 episode each
 SEARCH=(--methods erm --seeds 0 --backend serial --set total_steps=300000
@@ -109,7 +109,7 @@ PY
       pdts grid pusher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$PUSHER_LEARN_STEPS" \
         --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-pusher-learn-$PUSHER_LEARN_STEPS" --resume ;;
-    ergo-learn)  # 25 runs x 3e5 steps: about 10 CPU h (assumed as LunarLander's)
+    ergo-learn)  # 25 runs x 1e5 steps: 7-10 min of one core each (DRM more), about 4 core-h
       pdts grid ergoreacher "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$ERGO_LEARN_STEPS" \
         --set eval_every_steps=25000 --set eval_episodes=2 --out "$OUT/dr-ergo-learn-$ERGO_LEARN_STEPS" --resume ;;
