@@ -5,7 +5,8 @@
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
 #                                       erm-search-cheap
 #                                       erm-search-report
-#                                       pusher-erm pusher-erm-noise pusher-erm-long ergo-erm
+#                                       pusher-erm pusher-erm-noise pusher-erm-long
+#                                       pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
 #   report export
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
@@ -101,6 +102,10 @@ PY
       # paper's 2e6), evaluation every 5e4 steps; about 95 min of one quiet core
       pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --set total_steps=1000000 \
         --set eval_every_steps=50000 --tag pusher-1m --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-wide)  # not run: pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
+      # authors' 256-256 networks at the same schedule, 1e6 steps: about 5.5 core-hours
+      pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[256,256]' --set total_steps=1000000 \
+        --set eval_every_steps=50000 --tag pusher-256-1m --out "$OUT/dr-erm-search" --resume ;;
     lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 10.5 CPU h (dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
