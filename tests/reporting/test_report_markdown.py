@@ -125,7 +125,7 @@ def test_risk_model_pcc_table_averages_each_run_then_the_seeds(tmp_path):
     from synthetic_runs import LOSS_META, eval_record, write_run
     final = eval_record("test", 20, 1.0, 2.0)
     # pdts: run means 0.2 and 0.4 (mean 0.3, s.e. 0.1); last records 0.3 and 0.5
-    for seed, values in enumerate(([0.1, 0.3], [0.3, float("nan"), 0.5])):
+    for seed, values in enumerate(([0.1, None, 0.3], [0.3, float("nan"), 0.5])):
         write_run(tmp_path, "toy-loss", "pdts", seed, meta=LOSS_META, final=final,
                   train=[{"iteration": 5 * (i + 1), "kind": "train", "pearson": v}
                          for i, v in enumerate(values)])

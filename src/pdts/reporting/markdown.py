@@ -143,7 +143,7 @@ def risk_model_pcc(by_label: dict[str, list[Run]]) -> list[str]:
     """
     rows = []
     for label, runs in by_label.items():
-        series = [[float(v) for _, v in s if math.isfinite(v)]
+        series = [[float(v) for _, v in s if isinstance(v, (int, float)) and math.isfinite(v)]
                   for s in run_series(runs, "pearson", "train")]
         series = [s for s in series if s]
         if series:
