@@ -3,7 +3,7 @@
 # Usage: bash benchmarks/dr.sh [STEP]...   (default: lunar report)
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
-#                                       erm-search-cheap
+#                                       erm-search-cheap erm-search-long
 #                                       erm-search-report
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-wide ergo-erm
@@ -73,6 +73,12 @@ for step in $steps; do
           --set td3.buffer_size=200000 --set td3.learning_starts=10000 --set td3.fused_adam=true \
           --tag "f${net%%,*}-zoo" --out "$OUT/dr-erm-search" --resume
       done ;;
+    erm-search-long)  # f64-zoo's settings (the best LunarLander run at 3e5 steps) to the paper's
+      # 2e6 steps, evaluation every 1e5: does it land with more steps? About 3 core-hours
+      pdts grid lunarlander "${SEARCH[@]}" --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
+        --set td3.buffer_size=200000 --set td3.learning_starts=10000 --set td3.fused_adam=true \
+        --set total_steps=2000000 --set eval_every_steps=100000 --tag f64-zoo-2m \
+        --out "$OUT/dr-erm-search" --resume ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
