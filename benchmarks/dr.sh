@@ -108,7 +108,7 @@ PY
       # paper's 2e6), evaluation every 5e4 steps; about 95 min of one quiet core
       pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --set total_steps=1000000 \
         --set eval_every_steps=50000 --tag pusher-1m --out "$OUT/dr-erm-search" --resume ;;
-    pusher-erm-wide)  # not run: pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
+    pusher-erm-wide)  # started 2026-12-18 14:40, unfinished: pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
       # authors' 256-256 networks at the same schedule, 1e6 steps: about 5.5 core-hours
       pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[256,256]' --set total_steps=1000000 \
         --set eval_every_steps=50000 --tag pusher-256-1m --out "$OUT/dr-erm-search" --resume ;;

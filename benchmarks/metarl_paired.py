@@ -13,7 +13,6 @@ evaluation point ranks methods by luck more than the average of a few does.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -35,8 +34,9 @@ def main() -> None:
         parser.error(f"--last must be >= 1; got {args.last}")
     found: list[tuple[dict, list[dict]]] = []
     for run in finished_runs(args.root):  # the run store's own discovery
-        result = json.loads((run / "result.json").read_text())
-        evals = [r for r in RunDir(run).read_metrics() if r.get("kind") == "eval"]
+        store = RunDir(run)
+        result = store.read_result()
+        evals = [r for r in store.read_metrics() if r.get("kind") == "eval"]
         last = evals[-args.last:]
         if len(last) < args.last:
             parser.error(f"{run} has {len(evals)} meta-tests, fewer than --last "
