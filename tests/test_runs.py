@@ -256,3 +256,58 @@ def test_export_names_bad_directories(tmp_path):
     (tmp_path / "src").mkdir()
     with pytest.raises(pdts.InputDataError, match=r"`dest` must lie outside `src`"):
         export_runs(tmp_path / "src", tmp_path / "src" / "copy")
+
+
+def _checkpointed_finished_run(path, config):
+    run = RunDir(path)
+    run.start(config, resume=False)
+    run.log({"iteration": 10, "kind": "eval"})
+    run.save_checkpoint({"iteration": 10, "runner": {"next_eval": 11}})
+    run.finish({"budget": config["budget"]})
+    return run
+
+
+def test_extend_reties_the_checkpoint_keeps_the_old_result_and_survives_a_crash(
+        tmp_path, monkeypatch):
+    old, new = {"budget": 10, "x": 1}, {"budget": 20, "x": 1}
+    run = _checkpointed_finished_run(tmp_path / "r", old)
+    real_replace = os.replace
+
+    def crash_on_result(src, dst):  # the checkpoint is re-tied, the result not yet moved
+        if str(src).endswith("result.json"):
+            raise KeyboardInterrupt("simulated crash")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", crash_on_result)
+    with pytest.raises(KeyboardInterrupt):
+        RunDir(run.path).extend(new, budget_key="budget")
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert run.finished and run.read_config() == old  # as it was, but for the checkpoint's tie
+
+    retry = RunDir(run.path)
+    assert retry.extend(new, budget_key="budget") == 10
+    assert retry.extend(new, budget_key="budget") is None  # done: nothing left to do
+    retry.close()
+    assert run.read_config() == new and not run.finished
+    assert json.loads((run.path / "result.10.json").read_text()) == {"budget": 10}
+    state = RunDir(run.path).start(new, resume=True)  # resumes under the new config
+    assert state["runner"]["extensions"] == [{"from": 10, "to": 20}]  # appended once
+    assert RunDir(run.path).read_metrics() == [{"iteration": 10, "kind": "eval"}]
+
+
+def test_extend_refuses_other_changes_a_shrinking_budget_and_a_run_without_checkpoint(tmp_path):
+    run = _checkpointed_finished_run(tmp_path / "r", {"budget": 10, "x": 1})
+    with pytest.raises(pdts.InputDataError, match=r"only in `budget`; it also differs in x "
+                                                  r"\(stored 1, given 2\)"):
+        RunDir(run.path).extend({"budget": 20, "x": 2}, budget_key="budget")
+    assert RunDir(run.path).extend({"budget": 20, "x": 2}, budget_key="budget",
+                                   may_differ=("x",)) == 10
+    with pytest.raises(pdts.InputDataError, match=r"`budget` must grow to extend the run in .*; got 20 -> 5"):
+        RunDir(run.path).extend({"budget": 5, "x": 2}, budget_key="budget")
+    with pytest.raises(pdts.InputDataError, match="must hold a run to extend"):
+        RunDir(tmp_path / "none").extend({"budget": 5}, budget_key="budget")
+    bare = RunDir(tmp_path / "bare")
+    bare.start({"budget": 10}, resume=False)
+    bare.close()
+    with pytest.raises(pdts.InputDataError, match="must hold a checkpoint to extend"):
+        RunDir(bare.path).extend({"budget": 20}, budget_key="budget")

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -158,7 +159,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     label = run_label(args.method, {}, args.tag)
     run_dir = args.run_dir or str(Path(args.out) / label / f"seed{args.seed}")
     spec = RunSpec(args.benchmark, args.method, args.seed, run_dir, args.preset, _overrides(args),
-                   label)
+                   label, extend=args.extend)
     [summary] = run_grid([spec], SerialBackend(), resume=args.resume,
                          show_progress=not args.quiet)
     return _print_summaries([summary])
@@ -169,6 +170,8 @@ def cmd_grid(args: argparse.Namespace) -> int:
 
     specs = build_grid(args.benchmark, args.methods, args.seeds, args.out, preset=args.preset,
                        overrides=_overrides(args), sweeps=_sweeps(args.sweep), tag=args.tag)
+    if args.extend:
+        specs = [dataclasses.replace(s, extend=True) for s in specs]
     summaries = run_grid(specs, _backend(args), resume=args.resume, show_progress=not args.quiet)
     return _print_summaries(summaries)
 
@@ -245,6 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", default="runs", help="root directory of run directories")
         p.add_argument("--resume", action="store_true",
                        help="continue interrupted runs (finished ones are always skipped)")
+        p.add_argument("--extend", action="store_true",
+                       help="lengthen runs stored with a smaller budget (the only difference "
+                            "from this command's config) and continue them from their last "
+                            "checkpoint; refused where the budget also sets something else "
+                            "(e.g. a warm-up given as a fraction of it)")
         p.add_argument("--tag", default="", help="suffix for the run label")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
 

@@ -38,6 +38,8 @@ class RunSpec:
     preset: str = "default"
     overrides: dict[str, Any] = field(default_factory=dict)
     label: str = ""
+    # lengthen a run stored with a smaller budget (`Benchmark.extension_problems`) to this one's
+    extend: bool = False
 
 
 def run_label(method: str, sweep: dict[str, Any], tag: str = "") -> str:
@@ -102,17 +104,35 @@ def execute(spec: RunSpec, resume: bool = False, progress: Callable[[int, int], 
     torch.set_num_threads(1)
     threadpool_limits(1)
     run_dir = RunDir(spec.run_dir)
-    if run_dir.finished:
+    if run_dir.finished and not (spec.extend and _budget_differs(spec, run_dir)):
         run_dir.read_result()  # a damaged result is reported, naming the file, not skipped
         return _skipped(spec)
     bench = get_benchmark(spec.benchmark)
     config = resolve_spec(spec)
     start = time.perf_counter()
     with run_dir:  # the lock goes with this process's run, however it ends
+        if spec.extend and run_dir.started:
+            _extend(bench, run_dir, config)
         # a started folder is continued even without `resume`: that is a retried task (Ray),
         # since `plan` refuses unfinished runs up front unless resuming
         bench.run(config, run_dir, resume=resume or run_dir.started, progress=progress)
     return {"run_dir": spec.run_dir, "status": "finished", "seconds": time.perf_counter() - start}
+
+
+def _budget_differs(spec: RunSpec, run: RunDir) -> bool:
+    from pdts.benchmarks.registry import get_benchmark
+
+    upgrade = get_benchmark(spec.benchmark).config_class.upgrade
+    return bool(config_diff(upgrade(run.read_config()), json.loads(json.dumps(
+        resolve_spec(spec)))))
+
+
+def _extend(bench: Any, run: RunDir, config: dict[str, Any]) -> None:
+    problems = bench.extension_problems(run.read_config(), config)
+    if problems:
+        raise InputDataError(f"the run in {run.path} cannot be extended: {'; '.join(problems)}")
+    run.extend(config, budget_key=bench.budget_key, may_differ=bench.budget_relative,
+               upgrade=bench.config_class.upgrade)
 
 
 def plan(specs: list[RunSpec], resume: bool) -> tuple[list[RunSpec], list[dict[str, Any]]]:
@@ -144,12 +164,24 @@ def plan(specs: list[RunSpec], resume: bool) -> tuple[list[RunSpec], list[dict[s
         if not run.started:
             todo.append(spec)
             continue
-        upgrade = get_benchmark(spec.benchmark).config_class.upgrade
-        diff = config_diff(upgrade(run.read_config()), config)
+        bench = get_benchmark(spec.benchmark)
+        diff = config_diff(bench.config_class.upgrade(run.read_config()), config)
+        if diff and spec.extend:
+            problems = bench.extension_problems(run.read_config(), config)
+            if problems:
+                raise InputDataError(
+                    f"`{run.path}` holds a run that cannot be extended to this command's: "
+                    f"{'; '.join(problems)}"
+                )
+            todo.append(spec)
+            continue
         if diff:
+            hint = (" (or --extend, to lengthen it)" if bench.budget_key is not None
+                    and [k for k, _, _ in diff] == [bench.budget_key] else "")
             raise InputDataError(
                 f"`{run.config_path}` must hold this command's configuration to continue or "
-                f"skip it; differs in {describe_diff(diff)}: choose another --out or --tag"
+                f"skip it; differs in {describe_diff(diff)}: choose another --out or "
+                f"--tag{hint}"
             )
         if run.finished:
             run.read_result()
@@ -157,7 +189,7 @@ def plan(specs: list[RunSpec], resume: bool) -> tuple[list[RunSpec], list[dict[s
         else:
             unfinished.append(spec.run_dir)
             todo.append(spec)
-    if unfinished and not resume:
+    if unfinished and not resume and not any(s.extend for s in specs):
         raise InputDataError(
             f"`--out` holds {len(unfinished)} unfinished run(s) of this command (e.g. "
             f"{unfinished[0]}); pass --resume to continue them or choose another --out"

@@ -293,6 +293,74 @@ class RunDir:
             atomic_write_json(self.config_path, config)
         return checkpoint
 
+    def extend(self, config: dict[str, Any], *, budget_key: str, may_differ: tuple[str, ...] = (),
+               upgrade: Callable[[Any], Any] | None = None) -> int | None:
+        """Lengthen the stored run's budget to `config`'s, so that a resume continues it.
+
+        The stored config (after `upgrade`) may differ from `config` only in `budget_key`, a
+        top-level integer that must grow, and in the dotted keys `may_differ`; whether the
+        longer budget changes anything the run resolved from it is the benchmark's question
+        (`Benchmark.extension_problems`), not this store's. The run keeps its metrics; its last checkpoint (which must exist: a
+        finished run keeps the one taken at its last evaluation) is re-tied to `config` with
+        `{"from", "to"}` appended to its runner state's `extensions`; a finished run's result
+        moves to `result.<old budget>.json`; `config.json` is replaced last. Each step is
+        atomic and the sequence can be retried after a crash at any point. Holds the lock
+        until `close`, like `start`. Returns the old budget, or None when the stored run
+        already has `config`'s (nothing to do).
+
+        Raises:
+            InputDataError: no run is stored, the configs differ elsewhere, the budget does not
+                grow, or there is no checkpoint to continue from.
+            RunLockedError: another process is writing to the directory.
+        """
+        config = json.loads(json.dumps(config))
+        if not self.started:
+            raise InputDataError(f"`run_dir` {self.path} must hold a run to extend; it holds none")
+        self.acquire()
+        stored = self.read_config()
+        diff = config_diff(upgrade(stored) if upgrade else stored, config)
+        if not diff:
+            return None
+        others = [d for d in diff if d[0] != budget_key and d[0] not in may_differ]
+        if others:
+            allowed = ", ".join(f"`{k}`" for k in (budget_key, *may_differ))
+            raise InputDataError(
+                f"`config` may differ from the run being extended in {self.path} only in "
+                f"{allowed}; it also differs in {describe_diff(others)}"
+            )
+        old, new = stored.get(budget_key), config.get(budget_key)
+        if not (isinstance(old, int) and isinstance(new, int) and new > old):
+            raise InputDataError(
+                f"`{budget_key}` must grow to extend the run in {self.path}; got {old!r} -> "
+                f"{new!r}"
+            )
+        checkpoint = self._read_checkpoint()
+        if checkpoint is None or checkpoint.get("format") != CHECKPOINT_FORMAT:
+            raise InputDataError(
+                f"`{self.path}` must hold a checkpoint to extend its run from; "
+                + ("it has none" if checkpoint is None else "its checkpoint has no config hash "
+                   "(an older pdts wrote it)")
+            )
+        old_digest, new_digest = config_hash(stored), config_hash(config)
+        if checkpoint["config_hash"] not in (old_digest, new_digest):  # new: a retried extend
+            raise InputDataError(
+                f"`{self.checkpoint_path}` must belong to the stored configuration to extend it; "
+                f"it was saved under config hash {checkpoint['config_hash'][:12]}"
+            )
+        if checkpoint["config_hash"] == old_digest:
+            state = checkpoint["state"]
+            runner = state.setdefault("runner", {})
+            runner["extensions"] = list(runner.get("extensions", [])) + [{"from": old, "to": new}]
+            checkpoint["config_hash"] = new_digest
+            buffer = io.BytesIO()
+            torch.save(checkpoint, buffer)
+            atomic_write_bytes(self.checkpoint_path, buffer.getvalue())
+        if self.result_path.exists():
+            with _os_errors(self.result_path, "rename"):
+                os.replace(self.result_path, self.path / f"result.{old}.json")
+        atomic_write_json(self.config_path, config)
+        return old
+
     def _resume_point(self, digest: str) -> dict[str, Any] | None:
         stored = self._read_checkpoint()
         if stored is None:
@@ -302,8 +370,8 @@ class RunDir:
                 raise InputDataError(
                     f"`{self.checkpoint_path}` must belong to the configuration being resumed; "
                     f"it was saved under config hash {stored['config_hash'][:12]}, this run's is "
-                    f"{digest[:12]}: restore the matching config.json, or delete the checkpoint "
-                    "to start over"
+                    f"{digest[:12]}: restore the matching config.json (or, after an interrupted "
+                    "--extend, run that command again), or delete the checkpoint to start over"
                 )
             self._truncate_metrics_to(int(stored["metrics_bytes"]))
             return stored["state"]

@@ -228,3 +228,85 @@ def test_example_script_runs(tmp_path):
                           env=env, check=False)
     assert proc.returncode == 0, proc.stderr
     assert "CVaR_0.9" in proc.stdout
+
+
+def test_extended_run_equals_a_longer_run_resumed_where_the_short_one_ended(
+        tmp_path, crash_after_first_checkpoint):
+    # a fixed buffer: min(1e6, budget) would grow with the budget, and extending is refused then
+    extra = ["ood_eval=false", "td3.buffer_size=1000", "eval_every_steps=300"]
+    short, long_ = extra + ["total_steps=300"], extra + ["total_steps=600"]
+    assert cli_main(cli_args("erm", tmp_path / "ext", short)) == 0
+    run = RunDir(tmp_path / "ext" / "erm" / "seed0")
+    short_result = run.read_result()
+    assert cli_main(cli_args("erm", tmp_path / "ext", long_) + ["--extend"]) == 0
+    result = run.read_result()
+    assert result["budget"] == 600 and result["extensions"] == [{"from": 300, "to": 600}]
+    assert result["extra"]["env_steps_trained"] == 600 and result["resumes"] == 1
+    assert json.loads((run.path / "result.300.json").read_text()) == short_result
+    assert run.read_config()["total_steps"] == 600
+
+    # the reference: the 600-step run, cut right after its checkpoint at 300 and resumed
+    calls, restore = crash_after_first_checkpoint()
+    with pytest.raises(KeyboardInterrupt):
+        cli_main(cli_args("erm", tmp_path / "ref", long_))
+    restore()
+    assert calls == [300]
+    assert cli_main(cli_args("erm", tmp_path / "ref", long_) + ["--resume"]) == 0
+    ref = RunDir(tmp_path / "ref" / "erm" / "seed0")
+    assert run.read_metrics() == ref.read_metrics()
+    assert result["final"] == ref.read_result()["final"]
+    # nothing left to extend: the finished run is skipped
+    assert cli_main(cli_args("erm", tmp_path / "ext", long_) + ["--extend"]) == 0
+    assert run.read_result() == result
+
+
+def test_extending_is_refused_where_the_budget_sets_more_than_the_end(tmp_path, capsys):
+    extra = ["ood_eval=false", "eval_every_steps=300"]
+    assert cli_main(cli_args("erm", tmp_path, extra + ["total_steps=300"])) == 0
+
+    def refused(args: list[str]) -> str:
+        capsys.readouterr()
+        assert cli_main(args) == 2
+        return capsys.readouterr().err
+
+    longer = cli_args("erm", tmp_path, extra + ["total_steps=600"])
+    assert "(or --extend, to lengthen it)" in refused(longer)
+    assert "the replay buffer size would change from 300 to 600" in refused(longer + ["--extend"])
+    other = cli_args("erm", tmp_path, extra + ["total_steps=600", "td3.gamma=0.9"])
+    assert ("differ in td3.gamma; an extension may change only `total_steps`, `warmup_fraction`, "
+            "`td3.buffer_size`") in refused(other + ["--extend"])
+    assert "--extend" not in refused(other)
+    shorter = cli_args("erm", tmp_path, extra + ["total_steps=150"])
+    assert "`total_steps` must grow; got 300 -> 150" in refused(shorter + ["--extend"])
+    run = RunDir(tmp_path / "erm" / "seed0")
+    assert run.read_result()["budget"] == 300 and run.read_config()["total_steps"] == 300
+
+
+def test_pdts_warmup_fraction_blocks_an_extension_unless_its_steps_stay(tmp_path, capsys):
+    extra = ["ood_eval=false", "eval_every_steps=300", "td3.buffer_size=1000",
+             "warmup_fraction=0.2"]
+    assert cli_main(cli_args("pdts", tmp_path, extra + ["total_steps=300"])) == 0
+    capsys.readouterr()
+    assert cli_main(cli_args("pdts", tmp_path, extra + ["total_steps=600"]) + ["--extend"]) == 2
+    assert "the uniform warm-up (env steps) would change from 60 to 120" in capsys.readouterr().err
+    # the same warm-up steps, as a fraction of the longer budget
+    longer = [e for e in extra if not e.startswith("warmup")] + ["warmup_fraction=0.1"]
+    assert cli_main(cli_args("pdts", tmp_path, longer + ["total_steps=600"]) + ["--extend"]) == 0
+    result = RunDir(tmp_path / "pdts" / "seed0").read_result()
+    assert result["budget"] == 600 and result["extensions"] == [{"from": 300, "to": 600}]
+
+
+def test_grid_extends_its_runs_in_worker_processes(tmp_path):
+    def grid(steps: int, *flags: str) -> list[str]:
+        args = ["grid", "lunarlander", "--methods", "erm", "--seeds", "0", "1", "--out",
+                str(tmp_path), "--workers", "2", "--quiet", *flags]
+        for item in TINY + ["ood_eval=false", "td3.buffer_size=1000", f"total_steps={steps}"]:
+            args += ["--set", item]
+        return args
+
+    assert cli_main(grid(300)) == 0
+    assert cli_main(grid(450, "--extend")) == 0
+    for seed in (0, 1):
+        run = RunDir(tmp_path / "erm" / f"seed{seed}")
+        assert run.read_result()["extensions"] == [{"from": 300, "to": 450}]
+        assert _iterations(run, "eval") == [0, 300, 450]

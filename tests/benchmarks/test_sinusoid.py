@@ -171,3 +171,11 @@ def test_crashed_run_resumes_to_the_same_metrics_and_result(tmp_path, monkeypatc
     assert b["resumes"] == 1
     assert {k: v for k, v in a.items() if k not in ("timing", "resumes")} == \
         {k: v for k, v in b.items() if k not in ("timing", "resumes")}
+
+
+def test_extend_is_refused_for_a_benchmark_that_does_not_support_it(tmp_path, capsys):
+    assert _run(tmp_path, "erm") == 0
+    capsys.readouterr()
+    assert _run(tmp_path, "erm", extra=["--set", "iterations=60", "--extend"]) == 2
+    assert "sinusoid-v0 runs cannot be extended" in capsys.readouterr().err
+    assert _result(tmp_path / "erm" / "seed0")["budget"] == 30

@@ -20,7 +20,7 @@ from typing import Any
 
 from pdts.errors import InputDataError, UnknownNameError
 from pdts.experiments import Experiment, Progress, RunConfig, run
-from pdts.runs import RunDir
+from pdts.runs import RunDir, config_diff
 from pdts.samplers import available_samplers, make_sampler, sampler_settings
 from pdts.samplers.registry import sampler_setting_types
 from pdts.spaces import TaskSpace
@@ -92,6 +92,47 @@ class Benchmark(ABC):
             rows.append({"name": key, "type": kind.replace(" ", ""), "default": value,
                          "help": f"setting of the {method!r} sampler"})
         return rows
+
+    # The config key of the budget, for benchmarks whose stored runs can be lengthened
+    # (`pdts grid --extend`); None: they cannot. A benchmark sets it only once
+    # `budget_derived` names everything it resolves from the budget.
+    budget_key: str | None = None
+    # dotted keys of settings that only feed `budget_derived` values: an extension may change
+    # them as long as those values stay (e.g. halve a warm-up fraction as the budget doubles)
+    budget_relative: tuple[str, ...] = ()
+
+    def budget_derived(self, config: RunConfig) -> dict[str, Any]:
+        """What a run of `config` resolves from its budget besides the budget itself (e.g. a
+        warm-up given as a fraction of it): extending a run must leave each value as it is."""
+        return {}
+
+    def extension_problems(self, stored: dict[str, Any], config: dict[str, Any]) -> list[str]:
+        """Why the run stored as `stored` cannot be lengthened into a run of `config` ([] when
+        it can). Extending is as good as resuming (a resumed run's episodes restart on fresh
+        envs, see the experiment's `load_state_dict`) only when the run so far is what the
+        longer run would have done: the configs may differ only in `budget_key` and
+        `budget_relative` settings, the budget must grow, and every `budget_derived` value
+        must stay."""
+        if self.budget_key is None:
+            return [f"{self.name} runs cannot be extended (its budget decides more than when "
+                    "to stop, and it does not say what)"]
+        key = self.budget_key
+        upgraded = self.config_class.upgrade(stored)
+        others = [k for k, _, _ in config_diff(upgraded, config)
+                  if k != key and k not in self.budget_relative]
+        if others:
+            allowed = ", ".join(f"`{k}`" for k in (key, *self.budget_relative))
+            return [f"the configs differ in {', '.join(others)}; an extension may change only "
+                    f"{allowed}"]
+        old, new = upgraded.get(key), config.get(key)
+        if not (isinstance(old, int) and isinstance(new, int) and new > old):
+            return [f"`{key}` must grow; got {old!r} -> {new!r}"]
+        before = self.budget_derived(self.config_class.from_dict(upgraded))
+        after = self.budget_derived(self.config_class.from_dict(config))
+        fix = (f" (keep it with --set {' / '.join(self.budget_relative)}, or start a new run)"
+               if self.budget_relative else "")
+        return [f"{name} would change from {before[name]!r} to {after[name]!r}{fix}"
+                for name in before if before[name] != after[name]]
 
     def run(self, config: dict[str, Any], run_dir: RunDir, *, resume: bool = False,
             progress: Progress | None = None) -> dict[str, Any]:

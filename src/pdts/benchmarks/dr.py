@@ -158,6 +158,14 @@ class DRBenchmark(Benchmark):
             "sampler": sampler,
         }
 
+    budget_key = "total_steps"
+    budget_relative = ("warmup_fraction", "td3.buffer_size")
+
+    def budget_derived(self, config: RunConfig) -> dict[str, Any]:
+        cfg: DRConfig = config  # type: ignore[assignment]
+        return {"the uniform warm-up (env steps)": _warmup_steps(cfg),
+                "the replay buffer size": _buffer_size(cfg)}
+
     def task_space(self, config: RunConfig) -> TaskSpace:
         try:
             import pdts.envs
@@ -216,6 +224,14 @@ def make_dr_env(env_id: str, max_episode_steps: int | None = None, **kwargs: Any
     return gymnasium.make(env_id, **kwargs)
 
 
+def _warmup_steps(cfg: DRConfig) -> int:
+    return round(cfg.warmup_fraction * cfg.total_steps)
+
+
+def _buffer_size(cfg: DRConfig) -> int:
+    return int(cfg.td3.buffer_size or min(MAX_BUFFER, max(cfg.total_steps, 1)))
+
+
 def _int_seed(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1)[0] % (2**31 - 1))
 
@@ -260,7 +276,7 @@ class DRExperiment:
         self.callback = TaskSamplingCallback(
             sampler, learning_starts=td3.learning_starts,
             updates_per_transition=td3.gradient_steps / (td3.train_freq * cfg.n_envs),
-            warmup_steps=round(cfg.warmup_fraction * cfg.total_steps), seed=s_feeder,
+            warmup_steps=_warmup_steps(cfg), seed=s_feeder,
             env_seed=self.env_seed,
         )
         self.callback.feeder.add_listener(self._on_batch)
@@ -269,10 +285,9 @@ class DRExperiment:
             functools.partial(make_dr_env, cfg.env_id, cfg.max_episode_steps), cfg.n_envs,
             vec_cls)
         act_dim = self.venv.action_space.shape[0]
-        buffer_size = td3.buffer_size or min(MAX_BUFFER, max(cfg.total_steps, 1))
         self.model = TD3(
             "MlpPolicy", self.venv, learning_rate=td3.learning_rate,
-            buffer_size=int(buffer_size), learning_starts=0, batch_size=td3.batch_size,
+            buffer_size=_buffer_size(cfg), learning_starts=0, batch_size=td3.batch_size,
             tau=td3.tau, gamma=td3.gamma, train_freq=(td3.train_freq, "step"),
             gradient_steps=td3.gradient_steps,
             action_noise=NormalActionNoise(np.zeros(act_dim),

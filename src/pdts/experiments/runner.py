@@ -154,11 +154,12 @@ class _Loop:
         self.timers = {"train": 0.0, "eval": 0.0, "checkpoint": 0.0}
         self.resumes = 0
         self.restored = False
+        self.extensions: list[dict[str, int]] = []  # budgets this run was lengthened from/to
 
     def state_dict(self) -> dict[str, Any]:
         return {"next_eval": self.next_eval, "best": self.best, "last_eval": self.last_eval,
                 "last_per_task": list(self.last_per_task), "timers": dict(self.timers),
-                "resumes": self.resumes}
+                "resumes": self.resumes, "extensions": list(self.extensions)}
 
     def restore(self, checkpoint: dict[str, Any]) -> None:
         self.exp.load_state_dict(checkpoint["experiment"])
@@ -169,6 +170,9 @@ class _Loop:
         self.timers = dict(state["timers"])
         self.resumes = int(state["resumes"]) + 1
         self.restored = True
+        self.extensions = list(state.get("extensions", []))
+        if self.extensions:  # the stored one was computed for a shorter budget
+            self.next_eval = self.schedule.next_eval(self.exp.counter())
 
     def run(self) -> dict[str, Any]:
         exp, sched = self.exp, self.schedule
@@ -239,6 +243,7 @@ class _Loop:
             "final": self.last_eval, "final_per_task": self.last_per_task,
             "selected": self.best, "evaluations": int(outcome["evaluations"]),
             "budget": self.schedule.budget, "resumes": self.resumes, "timing": timing,
+            **({"extensions": self.extensions} if self.extensions else {}),
             "metadata": metadata, "extra": outcome.get("extra", {}),
             "provenance": provenance(),
         }

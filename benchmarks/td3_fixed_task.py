@@ -1,0 +1,124 @@
+"""Can TD3 solve the env at all with one fixed task? Plain Stable-Baselines3, no pdts sampler.
+
+The DR runs (`benchmarks/dr.sh`) draw a new task every episode through the pdts pipeline (10
+sub-envs, `TaskSamplingCallback`). When ERM does not learn there, this separates the three
+suspects: the TD3 settings, the pipeline, and the randomisation itself. It trains SB3's TD3 on one
+sub-env whose task never changes (the env's reference task unless `--task` is given), with
+rl-baselines3-zoo's TD3 LunarLanderContinuous entry by default (gamma 0.98, 2e5 buffer, 1e4
+learning starts, Adam 1e-3, noise 0.1, one update per transition; widths `--net`), and evaluates
+deterministic episodes on the same task:
+
+    python benchmarks/td3_fixed_task.py --steps 300000 --net 64,64 --out runs/td3-fixed/lunar-64.json
+
+Prints one line per evaluation (env steps, mean and min return, CPU-seconds so far) and writes
+the curve as JSON (atomically, after every evaluation). Seeded: the same arguments give the same
+curve on CPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _widths(text: str) -> list[int]:
+    try:
+        widths = [int(w) for w in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--net must be comma-separated ints; got {text!r}")
+    if not widths or min(widths) < 1:
+        raise argparse.ArgumentTypeError(f"--net widths must be >= 1; got {text!r}")
+    return widths
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--env-id", default="pdts/LunarLanderDR-v0")
+    parser.add_argument("--task", type=float, nargs="+", default=None,
+                        help="the fixed task (default: the env's reference task)")
+    parser.add_argument("--steps", type=int, default=300_000)
+    parser.add_argument("--net", type=_widths, default=[64, 64])
+    parser.add_argument("--gamma", type=float, default=0.98)
+    parser.add_argument("--learning-rate", type=float, default=1e-3)
+    parser.add_argument("--buffer-size", type=int, default=200_000)
+    parser.add_argument("--learning-starts", type=int, default=10_000)
+    parser.add_argument("--noise", type=float, default=0.1)
+    parser.add_argument("--eval-every", type=int, default=25_000)
+    parser.add_argument("--eval-episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None, help="JSON file for the curve")
+    args = parser.parse_args()
+    for name in ("steps", "eval_every", "eval_episodes", "buffer_size"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
+
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    import pdts.envs  # noqa: F401  (registers the pdts envs)
+    from pdts.runs import atomic_write_json
+
+    torch.set_num_threads(1)
+
+    def make_env() -> gym.Env:
+        env = gym.make(args.env_id)
+        if args.task is not None:
+            env.unwrapped.set_task(args.task)  # sticky: every later episode keeps it
+        return env
+
+    eval_env = make_env()
+    task = [float(t) for t in getattr(eval_env.unwrapped, "default_task", args.task or [])]
+    if args.task is not None:
+        task = list(args.task)
+    curve: list[dict[str, float]] = []
+    start = time.process_time()
+
+    def evaluate(model: TD3, steps: int) -> None:
+        returns = []
+        for episode in range(args.eval_episodes):
+            # episode seeds far from training's, the same at every evaluation
+            obs, _ = eval_env.reset(seed=1_000_000 + episode)
+            total, done = 0.0, False
+            while not done:
+                action, _ = model.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, _ = eval_env.step(action)
+                total += float(reward)
+                done = terminated or truncated
+            returns.append(total)
+        r = np.asarray(returns)
+        row = {"steps": steps, "mean": float(r.mean()), "min": float(r.min()),
+               "std": float(r.std()), "cpu_s": time.process_time() - start}
+        curve.append(row)
+        print(f"{steps:>8d} steps  mean {row['mean']:8.1f}  min {row['min']:8.1f}  "
+              f"cpu {row['cpu_s']:7.0f} s", flush=True)
+        if args.out is not None:
+            atomic_write_json(args.out, {"args": {k: (str(v) if isinstance(v, Path) else v)
+                                                  for k, v in vars(args).items()},
+                                         "task": task, "curve": curve})
+
+    class Every(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % args.eval_every == 0:
+                evaluate(self.model, self.num_timesteps)
+            return True
+
+    env = make_env()
+    n_actions = env.action_space.shape[0]
+    model = TD3(
+        "MlpPolicy", env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
+        learning_starts=args.learning_starts, gamma=args.gamma, train_freq=1, gradient_steps=1,
+        action_noise=NormalActionNoise(np.zeros(n_actions), args.noise * np.ones(n_actions)),
+        policy_kwargs={"net_arch": args.net}, seed=args.seed, device="cpu", verbose=0,
+    )
+    evaluate(model, 0)
+    model.learn(total_timesteps=args.steps, callback=Every())
+
+
+if __name__ == "__main__":
+    main()
