@@ -15,7 +15,6 @@ the goal than they started, and the success rate (puck centre on the goal disc, 
 from __future__ import annotations
 
 import argparse
-import io
 from pathlib import Path
 
 import numpy as np
@@ -31,19 +30,16 @@ def main() -> None:
         parser.error(f"--episodes must be >= 1; got {args.episodes}")
 
     import gymnasium as gym
-    from stable_baselines3 import TD3
 
     import pdts.envs  # noqa: F401  (registers pdts/PusherDR-v0)
+    from pdts.benchmarks.dr import load_policy
     from pdts.runs import RunDir
 
     run = RunDir(args.run)
     config = run.read_config()
     if config.get("env_id") != "pdts/PusherDR-v0":
         parser.error(f"run must be a Pusher DR run; got env_id {config.get('env_id')!r}")
-    state = run.load_checkpoint()
-    if state is None:
-        parser.error(f"run must have a checkpoint; none in {args.run}")
-    model = TD3.load(io.BytesIO(state["experiment"]["model"]), device="cpu")
+    model = load_policy(run.path)
     env = gym.make("pdts/PusherDR-v0")
     rows = []
     for episode in range(args.episodes):
@@ -58,7 +54,7 @@ def main() -> None:
             done = terminated or truncated
         rows.append((start, info["goal_dist"], closest, float(info.get("is_success", 0.0))))
     r = np.asarray(rows)
-    print(f"{args.run} at {state['iteration']} steps, {args.episodes} episodes on the default "
+    print(f"{args.run} at {model.num_timesteps} env steps, {args.episodes} episodes on the default "
           f"task: puck-goal {r[:, 0].mean():.3f} m at the start, {r[:, 1].mean():.3f} at the "
           f"end (median {np.median(r[:, 1]):.3f}); paddle-puck closest {r[:, 2].mean():.3f} "
           f"(median {np.median(r[:, 2]):.3f}); nearer the goal by 0.05 m or more "

@@ -10,7 +10,8 @@ deterministic episodes on the same task:
 
     python benchmarks/td3_fixed_task.py --steps 300000 --net 64,64 --out runs/td3-fixed/lunar-64.json
 
-Prints one line per evaluation (env steps, mean and min return, CPU-seconds so far) and writes
+Prints one line per evaluation (env steps, mean and min return, the success rate where the env
+reports `is_success`, CPU-seconds so far) and writes
 the curve as JSON (atomically, after every evaluation). Seeded: the same arguments give the same
 curve on CPU.
 """
@@ -80,22 +81,27 @@ def main() -> None:
     start = time.process_time()
 
     def evaluate(model: TD3, steps: int) -> None:
-        returns = []
+        returns, successes = [], []
         for episode in range(args.eval_episodes):
             # episode seeds far from training's, the same at every evaluation
             obs, _ = eval_env.reset(seed=1_000_000 + episode)
-            total, done = 0.0, False
+            total, done, info = 0.0, False, {}
             while not done:
                 action, _ = model.predict(obs, deterministic=True)
-                obs, reward, terminated, truncated, _ = eval_env.step(action)
+                obs, reward, terminated, truncated, info = eval_env.step(action)
                 total += float(reward)
                 done = terminated or truncated
             returns.append(total)
+            if "is_success" in info:  # Pusher and ErgoReacher say; LunarLander does not
+                successes.append(float(info["is_success"]))
         r = np.asarray(returns)
         row = {"steps": steps, "mean": float(r.mean()), "min": float(r.min()),
                "std": float(r.std()), "cpu_s": time.process_time() - start}
+        if successes:
+            row["success"] = float(np.mean(successes))
         curve.append(row)
-        print(f"{steps:>8d} steps  mean {row['mean']:8.1f}  min {row['min']:8.1f}  "
+        success = f"  success {row['success']:.2f}" if successes else ""
+        print(f"{steps:>8d} steps  mean {row['mean']:8.1f}  min {row['min']:8.1f}{success}  "
               f"cpu {row['cpu_s']:7.0f} s", flush=True)
         if args.out is not None:
             atomic_write_json(args.out, {"args": {k: (str(v) if isinstance(v, Path) else v)

@@ -310,3 +310,19 @@ def test_grid_extends_its_runs_in_worker_processes(tmp_path):
         run = RunDir(tmp_path / "erm" / f"seed{seed}")
         assert run.read_result()["extensions"] == [{"from": 300, "to": 450}]
         assert _iterations(run, "eval") == [0, 300, 450]
+
+
+def test_load_policy_gives_the_checkpointed_td3_or_names_what_is_missing(tmp_path):
+    from pdts.benchmarks.dr import load_policy
+
+    assert cli_main(cli_args("erm", tmp_path, ["ood_eval=false"])) == 0
+    run = tmp_path / "erm" / "seed0"
+    model = load_policy(run)
+    action, _ = model.predict(make_dr_env("pdts/LunarLanderDR-v0").reset(seed=0)[0],
+                              deterministic=True)
+    assert action.shape == (2,) and model.num_timesteps == 600
+    with pytest.raises(InputDataError, match="must hold a run"):
+        load_policy(tmp_path / "nothing")
+    (run / "checkpoint.pt").unlink()
+    with pytest.raises(InputDataError, match="must hold a checkpoint"):
+        load_policy(run)

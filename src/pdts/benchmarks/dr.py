@@ -232,6 +232,36 @@ def _buffer_size(cfg: DRConfig) -> int:
     return int(cfg.td3.buffer_size or min(MAX_BUFFER, max(cfg.total_steps, 1)))
 
 
+def load_policy(run_dir: Any) -> Any:
+    """The TD3 model (SB3 `TD3`, on CPU, without an env) of a DR run's last checkpoint.
+
+    A checkpoint is written after every evaluation, so an unfinished run has one too; a
+    finished run's is the one at its last evaluation. For looking at what a policy does
+    (`benchmarks/pusher_probe.py`) or evaluating it elsewhere: `model.predict(obs,
+    deterministic=True)`.
+
+    Raises:
+        InputDataError: `run_dir` holds no DR run or no checkpoint.
+    """
+    from pdts.errors import InputDataError
+    from pdts.runs import RunDir
+
+    run = RunDir(run_dir)
+    if not run.started:
+        raise InputDataError(f"`run_dir` must hold a run; {run.path} has no config.json")
+    env_id = run.read_config().get("env_id")
+    if not isinstance(env_id, str) or not env_id.startswith("pdts/"):
+        raise InputDataError(f"`run_dir` must hold a DR run; {run.path} has env_id {env_id!r}")
+    state = run.load_checkpoint()
+    if state is None:
+        raise InputDataError(f"`run_dir` must hold a checkpoint; {run.path} has none yet")
+    try:
+        from stable_baselines3 import TD3
+    except ImportError as exc:  # pragma: no cover
+        raise _missing() from exc
+    return TD3.load(io.BytesIO(state["experiment"]["model"]), device="cpu")
+
+
 def _int_seed(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1)[0] % (2**31 - 1))
 
