@@ -340,6 +340,7 @@ class RunDir:
                 f"`{self.path}` must hold a checkpoint to extend its run from; "
                 + ("it has none" if checkpoint is None else "its checkpoint has no config hash "
                    "(an older pdts wrote it)")
+                + ": delete the run folder to start it over with the new budget"
             )
         old_digest, new_digest = config_hash(stored), config_hash(config)
         if checkpoint["config_hash"] not in (old_digest, new_digest):  # new: a retried extend
