@@ -4,7 +4,7 @@
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
 #                                       erm-search-cheap erm-search-long
-#                                       erm-search-report
+#                                       erm-search-report fixed-task
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
@@ -79,6 +79,15 @@ for step in $steps; do
         --set td3.buffer_size=200000 --set td3.learning_starts=10000 --set td3.fused_adam=true \
         --set total_steps=2000000 --set eval_every_steps=100000 --tag f64-zoo-2m \
         --out "$OUT/dr-erm-search" --resume ;;
+    fixed-task)  # is it the randomisation? Plain SB3 TD3 (no pdts sampler, one env) on the
+      # reference task alone, with the erm-search-cheap f64-zoo settings for LunarLander and the
+      # pusher-erm settings for Pusher; about 25 CPU min each (2026-12-18)
+      mkdir -p "$OUT/td3-fixed"
+      python benchmarks/td3_fixed_task.py --steps 300000 --net 64,64 \
+        --out "$OUT/td3-fixed/lunar-64.json"
+      python benchmarks/td3_fixed_task.py --env-id pdts/PusherDR-v0 --steps 300000 --net 64,64 \
+        --gamma 0.99 --buffer-size 300000 --learning-starts 1000 --eval-episodes 20 \
+        --out "$OUT/td3-fixed/pusher-64.json" ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
