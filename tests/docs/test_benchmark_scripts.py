@@ -1,8 +1,11 @@
-"""The benchmark scripts are where the results pages' commands live: each must parse, and every
-step it runs must be named in its usage header (so a reader of the header finds them all)."""
+"""The benchmark scripts are where the results pages' commands live: each shell script must parse
+and name every step it runs in its usage header (so a reader of the header finds them all);
+each Python script must import and show its help; the diagnostics run on tiny budgets."""
 
+import json
 import re
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -27,3 +30,40 @@ def test_steps_are_found_in_a_known_script():
     steps = {n for g in STEP.findall((ROOT / "dr.sh").read_text()) for n in g.split("|")}
     assert {"lunar", "pusher-erm", "ergo-erm", "ergo-learn", "ergo-learn-defaults",
             "pusher-erm-long", "report", "export"} <= steps
+
+
+PY_SCRIPTS = sorted(ROOT.glob("*.py"))
+
+
+@pytest.mark.parametrize("script", PY_SCRIPTS, ids=[s.name for s in PY_SCRIPTS])
+def test_python_script_imports_and_shows_its_help(script):
+    proc = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
+                          text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "usage:" in proc.stdout
+
+
+def test_fixed_task_curve_and_policy_returns_run_on_tiny_budgets(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from pdts.cli import main as cli_main
+
+    out = tmp_path / "curve.json"
+    args = [sys.executable, str(ROOT / "td3_fixed_task.py"), "--steps", "200", "--net", "8,8",
+            "--learning-starts", "100", "--eval-every", "100", "--eval-episodes", "1",
+            "--env-id", "pdts/PusherDR-v0", "--out", str(out)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    curve = json.loads(out.read_text())["curve"]
+    assert [r["steps"] for r in curve] == [0, 100, 200] and "success" in curve[0]
+
+    tiny = ["total_steps=200", "eval_every_steps=200", "n_envs=2", "td3.learning_starts=50",
+            "td3.net_arch=[8,8]", "validation_tasks=2", "eval_episodes=1", "eval_parallel=2",
+            "max_episode_steps=30", "ood_eval=false"]
+    run_args = ["run", "lunarlander", "--method", "erm", "--out", str(tmp_path), "--quiet"]
+    assert cli_main(run_args + [x for item in tiny for x in ("--set", item)]) == 0
+    proc = subprocess.run([sys.executable, str(ROOT / "policy_returns.py"),
+                           str(tmp_path / "erm" / "seed0"), "--tasks", "13", "4",
+                           "--episodes", "2"], capture_output=True, text=True, timeout=300,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "task [13.]: mean" in proc.stdout and "task [4.]: mean" in proc.stdout
