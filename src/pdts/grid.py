@@ -104,14 +104,15 @@ def execute(spec: RunSpec, resume: bool = False, progress: Callable[[int, int], 
     torch.set_num_threads(1)
     threadpool_limits(1)
     run_dir = RunDir(spec.run_dir)
-    if run_dir.finished and not (spec.extend and _budget_differs(spec, run_dir)):
+    bench = get_benchmark(spec.benchmark)
+    lengthen = spec.extend and run_dir.started and _budget_differs(bench, spec, run_dir)
+    if run_dir.finished and not lengthen:
         run_dir.read_result()  # a damaged result is reported, naming the file, not skipped
         return _skipped(spec)
-    bench = get_benchmark(spec.benchmark)
     config = resolve_spec(spec)
     start = time.perf_counter()
     with run_dir:  # the lock goes with this process's run, however it ends
-        if spec.extend and run_dir.started:
+        if lengthen:
             _extend(bench, run_dir, config)
         # a started folder is continued even without `resume`: that is a retried task (Ray),
         # since `plan` refuses unfinished runs up front unless resuming
@@ -119,12 +120,9 @@ def execute(spec: RunSpec, resume: bool = False, progress: Callable[[int, int], 
     return {"run_dir": spec.run_dir, "status": "finished", "seconds": time.perf_counter() - start}
 
 
-def _budget_differs(spec: RunSpec, run: RunDir) -> bool:
-    from pdts.benchmarks.registry import get_benchmark
-
-    upgrade = get_benchmark(spec.benchmark).config_class.upgrade
-    return bool(config_diff(upgrade(run.read_config()), json.loads(json.dumps(
-        resolve_spec(spec)))))
+def _budget_differs(bench: Any, spec: RunSpec, run: RunDir) -> bool:
+    stored = bench.config_class.upgrade(run.read_config())
+    return bool(config_diff(stored, json.loads(json.dumps(resolve_spec(spec)))))
 
 
 def _extend(bench: Any, run: RunDir, config: dict[str, Any]) -> None:
