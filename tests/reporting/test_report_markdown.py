@@ -62,13 +62,15 @@ def test_code_table_names_the_commits_and_flags_a_mixed_row(tmp_path):
     write_run(tmp_path, "b", "erm", 0, meta=None, final=final,
               provenance=_provenance("a" * 40))
     write_run(tmp_path, "b", "erm", 1, meta=None, final=final,
-              provenance=_provenance("a" * 40), resumes=2)
+              provenance=_provenance("a" * 40), resumes=2,
+              extensions=[{"from": 5, "to": 10}])
     write_run(tmp_path, "b", "pdts", 0, meta=None, final=final,
               provenance=_provenance("a" * 40))
     write_run(tmp_path, "b", "pdts", 1, meta=None, final=final,
               provenance=_provenance("b" * 40, dirty=True, torch="2.12.0"))
     text = _render(tmp_path)
-    assert "| erm | aaaaaaa (2) | numpy 2.4.6, torch 2.13.0 | 1 of 2 |" in text
+    assert ("| erm | aaaaaaa (2) | numpy 2.4.6, torch 2.13.0 | 1 of 2 (1 extended, from budget "
+            "5: see `result.<budget>.json` for the code of the first part) |") in text
     assert ("| pdts | **mixed**: aaaaaaa (1); bbbbbbb (uncommitted edits) (1) | **2 sets** "
             "| 0 of 2 |") in text
 

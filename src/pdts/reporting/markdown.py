@@ -214,5 +214,10 @@ def code(by_label: dict[str, list[Run]]) -> list[str]:
         libs = next(iter(libraries)) if len(libraries) == 1 else (
             f"**{len(libraries)} sets**" if libraries else "")
         resumed = sum(1 for r in runs if int(r.result.get("resumes") or 0) > 0)
-        lines.append(f"| {label} | {shown} | {libs} | {resumed} of {len(runs)} |")
+        starts = sorted({int(r.result["extensions"][0]["from"]) for r in runs
+                         if r.result.get("extensions")})
+        extended = sum(1 for r in runs if r.result.get("extensions"))
+        note = (f" ({extended} extended, from budget {', '.join(map(str, starts))}: see "
+                "`result.<budget>.json` for the code of the first part)" if extended else "")
+        lines.append(f"| {label} | {shown} | {libs} | {resumed} of {len(runs)}{note} |")
     return lines + [""]
