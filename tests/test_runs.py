@@ -311,3 +311,16 @@ def test_extend_refuses_other_changes_a_shrinking_budget_and_a_run_without_check
     bare.close()
     with pytest.raises(pdts.InputDataError, match="must hold a checkpoint to extend"):
         RunDir(bare.path).extend({"budget": 20}, budget_key="budget")
+
+
+def test_export_takes_the_results_an_extension_kept(tmp_path):
+    run = _checkpointed_finished_run(tmp_path / "src" / "erm" / "seed0", {"budget": 10})
+    RunDir(run.path).extend({"budget": 20}, budget_key="budget")
+    RunDir(run.path).finish({"budget": 20})
+    done = export_runs(tmp_path / "src", tmp_path / "dest")
+    copy = tmp_path / "dest" / "erm" / "seed0"
+    assert [str(p) for p in done.copied] == ["erm/seed0"]
+    assert sorted(p.name for p in copy.iterdir()) == [
+        "config.json", "metrics.jsonl", "result.10.json", "result.json"]
+    assert json.loads((copy / "result.10.json").read_text()) == {"budget": 10}
+    assert not export_runs(tmp_path / "src", tmp_path / "dest").copied  # idempotent

@@ -514,6 +514,17 @@ def _read_files(run: Path, names: tuple[str, ...]) -> dict[str, bytes]:
 _RESULT_FILES = ("config.json", "metrics.jsonl", "result.json")
 
 
+def _result_files(*runs: Path) -> tuple[str, ...]:
+    """`_RESULT_FILES` plus the results an extension kept (`result.<budget>.json`, in budget
+    order) found in any of `runs`, result.json still last."""
+    earlier: set[str] = set()
+    for run in runs:
+        earlier.update(p.name for p in run.glob("result.*.json")
+                       if p.name.split(".")[1].isdigit())
+    ordered = sorted(earlier, key=lambda n: int(n.split(".")[1]))
+    return (*_RESULT_FILES[:-1], *ordered, _RESULT_FILES[-1])
+
+
 @dataclass(frozen=True)
 class Export:
     """What `export_runs` did: run folders (relative to the source) copied, already there with the
@@ -526,7 +537,9 @@ class Export:
 
 def export_runs(src: str | os.PathLike[str], dest: str | os.PathLike[str], *,
                 overwrite: bool = False) -> Export:
-    """Copy the result files of every finished run below `src` to the same place below `dest`.
+    """Copy the result files of every finished run below `src` to the same place below `dest`
+    (`config.json`, `metrics.jsonl`, `result.json`, and the `result.<budget>.json` an extension
+    kept).
 
     Checkpoints and locks stay behind: the copy is what `pdts report` and the analysis scripts
     read, small enough to commit or to ship off a machine that may be reclaimed, and a run store
@@ -543,9 +556,10 @@ def export_runs(src: str | os.PathLike[str], dest: str | os.PathLike[str], *,
     unfinished = [run.relative_to(src) for run in unfinished_runs(src)]
     for run in finished_runs(src):
         rel = run.relative_to(src)
-        files = _read_files(run, _RESULT_FILES)
         target = dest / rel
-        if _read_files(target, _RESULT_FILES) == files:
+        names = _result_files(run, target)
+        files = _read_files(run, names)
+        if _read_files(target, names) == files:
             unchanged.append(rel)
             continue
         if (target / "result.json").exists() and not overwrite:
@@ -555,7 +569,7 @@ def export_runs(src: str | os.PathLike[str], dest: str | os.PathLike[str], *,
         if (target / "result.json").exists():  # first, so a cut-off overwrite reads unfinished
             with _os_errors(target / "result.json", "remove"):
                 (target / "result.json").unlink()
-        for name in _RESULT_FILES:
+        for name in names:
             if name in files:
                 atomic_write_bytes(target / name, files[name])
             elif (target / name).exists():
