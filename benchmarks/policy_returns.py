@@ -30,7 +30,7 @@ def main() -> None:
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1; got {args.episodes}")
 
-    from pdts.benchmarks.dr import load_policy, make_dr_env
+    from pdts.benchmarks.dr import episode_returns, load_policy, make_dr_env
     from pdts.runs import RunDir
 
     config = RunDir(args.run).read_config()
@@ -41,20 +41,9 @@ def main() -> None:
     print(f"{args.run}: policy at {model.num_timesteps} env steps, {args.episodes} "
           f"deterministic episodes per task")
     for task in tasks:
-        returns, successes = [], []
-        for episode in range(args.episodes):
-            obs, _ = env.reset(seed=args.seed + episode, options={"task": task})
-            total, done, info = 0.0, False, {}
-            while not done:
-                action, _ = model.predict(obs, deterministic=True)
-                obs, reward, terminated, truncated, info = env.step(action)
-                total += float(reward)
-                done = terminated or truncated
-            returns.append(total)
-            if "is_success" in info:
-                successes.append(float(info["is_success"]))
-        r = np.asarray(returns)
-        success = f"  success {np.mean(successes):.2f}" if successes else ""
+        r, successes = episode_returns(model, env, range(args.seed, args.seed + args.episodes),
+                                       {"task": task})
+        success = f"  success {successes.mean():.2f}" if successes is not None else ""
         print(f"task {np.array2string(task, precision=4)}: mean {r.mean():8.1f}  min "
               f"{r.min():8.1f}  std {r.std():6.1f}{success}")
 

@@ -63,6 +63,7 @@ def main() -> None:
     from stable_baselines3.common.noise import NormalActionNoise
 
     import pdts.envs  # noqa: F401  (registers the pdts envs)
+    from pdts.benchmarks.dr import episode_returns
     from pdts.runs import atomic_write_json
 
     torch.set_num_threads(1)
@@ -81,26 +82,15 @@ def main() -> None:
     start = time.process_time()
 
     def evaluate(model: TD3, steps: int) -> None:
-        returns, successes = [], []
-        for episode in range(args.eval_episodes):
-            # episode seeds far from training's, the same at every evaluation
-            obs, _ = eval_env.reset(seed=1_000_000 + episode)
-            total, done, info = 0.0, False, {}
-            while not done:
-                action, _ = model.predict(obs, deterministic=True)
-                obs, reward, terminated, truncated, info = eval_env.step(action)
-                total += float(reward)
-                done = terminated or truncated
-            returns.append(total)
-            if "is_success" in info:  # Pusher and ErgoReacher say; LunarLander does not
-                successes.append(float(info["is_success"]))
-        r = np.asarray(returns)
+        # episode seeds far from training's, the same at every evaluation
+        r, successes = episode_returns(model, eval_env, range(1_000_000,
+                                                              1_000_000 + args.eval_episodes))
         row = {"steps": steps, "mean": float(r.mean()), "min": float(r.min()),
                "std": float(r.std()), "cpu_s": time.process_time() - start}
-        if successes:
-            row["success"] = float(np.mean(successes))
+        if successes is not None:  # Pusher and ErgoReacher say; LunarLander does not
+            row["success"] = float(successes.mean())
         curve.append(row)
-        success = f"  success {row['success']:.2f}" if successes else ""
+        success = f"  success {row['success']:.2f}" if successes is not None else ""
         print(f"{steps:>8d} steps  mean {row['mean']:8.1f}  min {row['min']:8.1f}{success}  "
               f"cpu {row['cpu_s']:7.0f} s", flush=True)
         if args.out is not None:

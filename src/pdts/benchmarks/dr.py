@@ -262,6 +262,27 @@ def load_policy(run_dir: Any) -> Any:
     return TD3.load(io.BytesIO(state["experiment"]["model"]), device="cpu")
 
 
+def episode_returns(model: Any, env: Any, seeds: Any, options: dict[str, Any] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Deterministic episodes of `model` on `env`, one per seed in `seeds` (`reset(seed=...,
+    options=options)`): their returns, and their success flags (`info["is_success"]` at the
+    last step) or None for an env that does not report it. For single-env diagnostics; the
+    benchmark's own evaluation batches many envs (`DRExperiment._rollouts`)."""
+    returns, successes = [], []
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed), options=options)
+        total, done, info = 0.0, False, {}
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+        if "is_success" in info:
+            successes.append(float(info["is_success"]))
+    return np.asarray(returns), (np.asarray(successes) if successes else None)
+
+
 def _int_seed(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1)[0] % (2**31 - 1))
 
