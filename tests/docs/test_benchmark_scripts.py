@@ -67,3 +67,19 @@ def test_fixed_task_curve_and_policy_returns_run_on_tiny_budgets(tmp_path):
                           check=False)
     assert proc.returncode == 0, proc.stderr
     assert "task [13.]: mean" in proc.stdout and "task [4.]: mean" in proc.stdout
+
+
+def test_lunar_physics_finds_the_unlandable_powers(tmp_path):
+    """dr.md's claim that the low end of the training range cannot be landed rests on this
+    script: full throttle loses to gravity at power 4 and wins at 13, where gymnasium's own
+    heuristic lands."""
+    pytest.importorskip("Box2D")
+    out = tmp_path / "physics.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "lunar_physics.py"), "--powers", "4", "13",
+                           "--episodes", "2", "--json", str(out)], capture_output=True,
+                          text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    low, reference = json.loads(out.read_text())["rows"]
+    assert low["thrust_to_weight"] < 1 < reference["thrust_to_weight"]
+    assert low["full_throttle_dvy"] < 0 < reference["full_throttle_dvy"]
+    assert low["heuristic_mean"] < 0 < 200 < reference["heuristic_mean"]
