@@ -10,6 +10,10 @@ deterministic episodes on the same task:
 
     python benchmarks/td3_fixed_task.py --steps 300000 --net 64,64 --out runs/td3-fixed/lunar-64.json
 
+`--task-range LOW HIGH` trains on a 1-d task drawn uniformly from [LOW, HIGH] at every reset
+instead (plain uniform domain randomisation, the script's own seeded generator), still
+evaluating on the fixed task: which part of a randomisation range stops the learning.
+
 Prints one line per evaluation (env steps, mean and min return, the success rate where the env
 reports `is_success`, CPU-seconds so far) and writes
 the curve as JSON (atomically, after every evaluation). Seeded: the same arguments give the same
@@ -35,11 +39,32 @@ def _widths(text: str) -> list[int]:
     return widths
 
 
+def _uniform_task_wrapper():
+    import gymnasium as gym
+
+    class UniformTask(gym.Wrapper):
+        """A new 1-d task uniform in [low, high] at every reset (through `options`, so the
+        env's own task contract validates it)."""
+
+        def __init__(self, env: gym.Env, low: float, high: float, seed: int) -> None:
+            super().__init__(env)
+            self.low, self.high = low, high
+            self.task_rng = np.random.default_rng(seed)
+
+        def reset(self, *, seed=None, options=None):
+            task = [float(self.task_rng.uniform(self.low, self.high))]
+            return self.env.reset(seed=seed, options={**(options or {}), "task": task})
+
+    return UniformTask
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--env-id", default="pdts/LunarLanderDR-v0")
     parser.add_argument("--task", type=float, nargs="+", default=None,
                         help="the fixed task (default: the env's reference task)")
+    parser.add_argument("--task-range", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                        help="train on a 1-d task uniform in [LOW, HIGH] per episode")
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--net", type=_widths, default=[64, 64])
     parser.add_argument("--gamma", type=float, default=0.98)
@@ -52,6 +77,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None, help="JSON file for the curve")
     args = parser.parse_args()
+    if args.task_range is not None and not args.task_range[0] <= args.task_range[1]:
+        parser.error(f"--task-range must be LOW <= HIGH; got {args.task_range}")
     for name in ("steps", "eval_every", "eval_episodes", "buffer_size"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
@@ -67,6 +94,7 @@ def main() -> None:
     from pdts.runs import atomic_write_json
 
     torch.set_num_threads(1)
+    UniformTask = _uniform_task_wrapper()
 
     def make_env() -> gym.Env:
         env = gym.make(args.env_id)
@@ -105,6 +133,8 @@ def main() -> None:
             return True
 
     env = make_env()
+    if args.task_range is not None:
+        env = UniformTask(env, *args.task_range, seed=args.seed)
     n_actions = env.action_space.shape[0]
     model = TD3(
         "MlpPolicy", env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,

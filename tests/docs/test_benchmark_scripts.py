@@ -55,6 +55,15 @@ def test_fixed_task_curve_and_policy_returns_run_on_tiny_budgets(tmp_path):
     assert proc.returncode == 0, proc.stderr
     curve = json.loads(out.read_text())["curve"]
     assert [r["steps"] for r in curve] == [0, 100, 200] and "success" in curve[0]
+    ranged = tmp_path / "ranged.json"
+    proc = subprocess.run(args[:-1] + [str(ranged), "--env-id", "pdts/LunarLanderDR-v0",
+                                       "--task-range", "8", "20"],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(ranged.read_text())["args"]["task_range"] == [8.0, 20.0]
+    bad = subprocess.run(args[:-1] + [str(ranged), "--task-range", "20", "8"],
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert bad.returncode == 2 and "--task-range must be LOW <= HIGH" in bad.stderr
 
     tiny = ["total_steps=200", "eval_every_steps=200", "n_envs=2", "td3.learning_starts=50",
             "td3.net_arch=[8,8]", "validation_tasks=2", "eval_episodes=1", "eval_parallel=2",
