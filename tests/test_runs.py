@@ -324,3 +324,17 @@ def test_export_takes_the_results_an_extension_kept(tmp_path):
         "config.json", "metrics.jsonl", "result.10.json", "result.json"]
     assert json.loads((copy / "result.10.json").read_text()) == {"budget": 10}
     assert not export_runs(tmp_path / "src", tmp_path / "dest").copied  # idempotent
+
+
+def test_budget_change_separates_the_budget_from_every_other_difference():
+    from pdts.runs import budget_change
+
+    stored = {"total_steps": 100, "seed": 0, "td3": {"buffer_size": 10, "gamma": 0.99}}
+    longer = {**stored, "total_steps": 200}
+    assert budget_change(stored, longer, "total_steps") == ([], True)
+    assert budget_change(longer, stored, "total_steps") == ([], False)  # shrinking
+    assert budget_change(stored, stored, "total_steps") == ([], False)  # not growing
+    assert budget_change({**stored, "total_steps": True}, longer, "total_steps")[1] is False
+    moved = {**longer, "td3": {"buffer_size": 20, "gamma": 0.9}}
+    others, grows = budget_change(stored, moved, "total_steps", ("td3.buffer_size",))
+    assert grows and others == [("td3.gamma", 0.99, 0.9)]

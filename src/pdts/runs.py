@@ -142,6 +142,20 @@ def config_diff(old: Any, new: Any, prefix: str = "") -> list[tuple[str, Any, An
     return [] if old == new else [(prefix or "<config>", old, new)]
 
 
+def budget_change(stored: dict[str, Any], config: dict[str, Any], budget_key: str,
+                  may_differ: tuple[str, ...] = ()) -> tuple[list[tuple[str, Any, Any]], bool]:
+    """What lengthening the run stored as `stored` into `config` would change besides its
+    budget: the `config_diff` entries other than `budget_key` and the dotted keys
+    `may_differ`, and whether the budget (a top-level integer) grows. An extension needs no
+    such entries and a growing budget; the store (`RunDir.extend`) and the benchmarks
+    (`Benchmark.extension_problems`) both ask this, and word their own refusals."""
+    others = [d for d in config_diff(stored, config)
+              if d[0] != budget_key and d[0] not in may_differ]
+    old, new = stored.get(budget_key), config.get(budget_key)
+    grows = all(isinstance(v, int) and not isinstance(v, bool) for v in (old, new)) and new > old
+    return others, grows
+
+
 def describe_diff(diff: list[tuple[str, Any, Any]], limit: int = 5) -> str:
     """`a.b (stored 1, given 2), ...` for an error message."""
     parts = [f"{key} (stored {old!r}, given {new!r})" for key, old, new in diff[:limit]]
@@ -318,18 +332,18 @@ class RunDir:
             raise InputDataError(f"`run_dir` {self.path} must hold a run to extend; it holds none")
         self.acquire()
         stored = self.read_config()
-        diff = config_diff(upgrade(stored) if upgrade else stored, config)
-        if not diff:
+        current = upgrade(stored) if upgrade else stored  # `stored` itself keys the checkpoint
+        if not config_diff(current, config):
             return None
-        others = [d for d in diff if d[0] != budget_key and d[0] not in may_differ]
+        others, grows = budget_change(current, config, budget_key, may_differ)
         if others:
             allowed = ", ".join(f"`{k}`" for k in (budget_key, *may_differ))
             raise InputDataError(
                 f"`config` may differ from the run being extended in {self.path} only in "
                 f"{allowed}; it also differs in {describe_diff(others)}"
             )
-        old, new = stored.get(budget_key), config.get(budget_key)
-        if not (isinstance(old, int) and isinstance(new, int) and new > old):
+        old, new = current.get(budget_key), config.get(budget_key)
+        if not grows:
             raise InputDataError(
                 f"`{budget_key}` must grow to extend the run in {self.path}; got {old!r} -> "
                 f"{new!r}"

@@ -20,7 +20,7 @@ from typing import Any
 
 from pdts.errors import InputDataError, UnknownNameError
 from pdts.experiments import Experiment, Progress, RunConfig, run
-from pdts.runs import RunDir, config_diff
+from pdts.runs import RunDir, budget_change
 from pdts.samplers import available_samplers, make_sampler, sampler_settings
 from pdts.samplers.registry import sampler_setting_types
 from pdts.spaces import TaskSpace
@@ -118,15 +118,13 @@ class Benchmark(ABC):
                     "to stop, and it does not say what)"]
         key = self.budget_key
         upgraded = self.config_class.upgrade(stored)
-        others = [k for k, _, _ in config_diff(upgraded, config)
-                  if k != key and k not in self.budget_relative]
+        others, grows = budget_change(upgraded, config, key, tuple(self.budget_relative))
         if others:
             allowed = ", ".join(f"`{k}`" for k in (key, *self.budget_relative))
-            return [f"the configs differ in {', '.join(others)}; an extension may change only "
-                    f"{allowed}"]
-        old, new = upgraded.get(key), config.get(key)
-        if not (isinstance(old, int) and isinstance(new, int) and new > old):
-            return [f"`{key}` must grow; got {old!r} -> {new!r}"]
+            return [f"the configs differ in {', '.join(k for k, _, _ in others)}; an extension "
+                    f"may change only {allowed}"]
+        if not grows:
+            return [f"`{key}` must grow; got {upgraded.get(key)!r} -> {config.get(key)!r}"]
         before = self.budget_derived(self.config_class.from_dict(upgraded))
         after = self.budget_derived(self.config_class.from_dict(config))
         fix = (f" (keep it with --set {' / '.join(self.budget_relative)}, or start a new run)"
