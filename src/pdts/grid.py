@@ -105,11 +105,11 @@ def execute(spec: RunSpec, resume: bool = False, progress: Callable[[int, int], 
     threadpool_limits(1)
     run_dir = RunDir(spec.run_dir)
     bench = get_benchmark(spec.benchmark)
-    lengthen = spec.extend and run_dir.started and _budget_differs(bench, spec, run_dir)
+    config = resolve_spec(spec)
+    lengthen = spec.extend and run_dir.started and _differs(bench, config, run_dir)
     if run_dir.finished and not lengthen:
         run_dir.read_result()  # a damaged result is reported, naming the file, not skipped
         return _skipped(spec)
-    config = resolve_spec(spec)
     start = time.perf_counter()
     with run_dir:  # the lock goes with this process's run, however it ends
         if lengthen:
@@ -120,9 +120,10 @@ def execute(spec: RunSpec, resume: bool = False, progress: Callable[[int, int], 
     return {"run_dir": spec.run_dir, "status": "finished", "seconds": time.perf_counter() - start}
 
 
-def _budget_differs(bench: Any, spec: RunSpec, run: RunDir) -> bool:
+def _differs(bench: Any, config: dict[str, Any], run: RunDir) -> bool:
+    """Whether the stored run's config (upgraded) is not `config` (compared as JSON)."""
     stored = bench.config_class.upgrade(run.read_config())
-    return bool(config_diff(stored, json.loads(json.dumps(resolve_spec(spec)))))
+    return bool(config_diff(stored, json.loads(json.dumps(config))))
 
 
 def _extend(bench: Any, run: RunDir, config: dict[str, Any]) -> None:
