@@ -246,3 +246,23 @@ def test_input_errors():
         MAML(net, inner_lr=0.1, loss="huber")
     with pytest.raises(InputDataError, match="inner_lr"):
         MAML(net, inner_lr=-1.0)
+
+
+def test_the_maml_example_runs_every_method_it_is_given():
+    """examples/maml_sinusoid_pdts.py on a tiny budget: one table row per method, finite
+    numbers, and the same run twice gives the same table (seeded)."""
+    import math
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "maml_sinusoid_pdts.py"
+    args = [sys.executable, str(example), "--iterations", "3", "--test-tasks", "8",
+            "--methods", "erm", "drm", "pdts"]
+    outputs = [subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
+               for _ in range(2)]
+    assert all(p.returncode == 0 for p in outputs), outputs[0].stderr
+    rows = [line.split("|")[1:-1] for line in outputs[0].stdout.splitlines()[2:]]
+    assert [r[0].strip() for r in rows] == ["erm", "drm", "pdts"]
+    assert all(math.isfinite(float(cell)) for r in rows for cell in r[1:])
+    assert outputs[0].stdout == outputs[1].stdout
