@@ -12,7 +12,8 @@ from pdts.risk_models import (
     RiskLearner, RiskLearnerConfig, RiskModel, available_risk_models, make_risk_model,
 )
 from pdts.samplers import (
-    DRM, ERM, GDRM, MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP, TaskSampler,
+    DRM, ERM, GDRM, MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP, StratifiedERM,
+    TaskSampler,
     available_samplers, make_sampler, sampler_settings,
 )
 from pdts.selection import Diverse, TopK, select_diverse, top_k
@@ -24,7 +25,7 @@ __all__ = [
     "Box", "DRM", "Diverse", "ERM", "FiniteSpace", "GDRM", "IndexedSpace", "InputDataError", "MPTS",
     "MPTSPlusD",
     "MPTSPlusP", "ModelBasedSampler", "PDTS", "PDTSError", "PosteriorMean", "PosteriorSampling",
-    "RiskLearner", "RiskLearnerConfig", "RiskModel", "available_risk_models",
+    "RiskLearner", "RiskLearnerConfig", "RiskModel", "StratifiedERM", "available_risk_models",
     "make_risk_model", "TaskSampler", "TaskSpace", "TopK", "UnknownNameError",
     "UpperConfidenceBound", "available_samplers", "cvar", "make_sampler", "pearson",
     "sampler_settings", "select_diverse", "top_k",

@@ -1,4 +1,5 @@
-"""Model-free baselines: ERM (uniform), DRM (CVaR over a doubled batch), GDRM (softmax weights)."""
+"""Model-free baselines: ERM (uniform), stratified ERM, DRM (CVaR over a doubled batch), GDRM
+(softmax weights)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 from pdts.errors import check_real
 from pdts.samplers.base import TaskSampler
 from pdts.seeding import SeedLike
-from pdts.spaces import TaskSpace
+from pdts.spaces import Box, TaskSpace
 
 
 class ERM(TaskSampler):
@@ -22,6 +23,37 @@ class ERM(TaskSampler):
 
     def _propose(self) -> np.ndarray:
         return self.space.sample(self.batch_size, self._rng)
+
+    def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
+        return np.ones(tasks.shape[0])
+
+
+class StratifiedERM(TaskSampler):
+    """ERM with stratified batches: each batch is a Latin hypercube of `B` tasks in a `Box`
+    (every coordinate's range cut into `B` equal strata, one task in each, at a uniform position
+    within it), or `B` distinct tasks of a finite space. Every task is still uniform on its own,
+    so the training distribution is ERM's; only the batch's gaps and clumps go.
+
+    The control for a diversity-regularised sampler: on a low-dimensional space PDTS's greedy
+    spreads a batch almost evenly whatever the risk model says, and this separates that effect
+    from the risk model's. `update` accepts any batch and returns ones.
+    """
+
+    name = "stratified"
+
+    def _propose(self) -> np.ndarray:
+        if isinstance(self.space, Box):
+            # a Latin hypercube by hand: scipy's `qmc.LatinHypercube(rng=...)` spawns child
+            # generators, whose spawn counter a restored `bit_generator.state` does not rewind,
+            # so a resumed sampler would draw other batches
+            b, d = self.batch_size, self.space.dim
+            strata = self._rng.permuted(np.tile(np.arange(b), (d, 1)), axis=1).T  # b x d
+            return self.space.from_unit((strata + self._rng.random((b, d))) / b)
+        tasks = self.space.sample_pool(self.batch_size, self._rng)  # without replacement
+        if tasks.shape[0] < self.batch_size:  # fewer tasks than the batch: repeat uniformly
+            extra = self.space.sample(self.batch_size - tasks.shape[0], self._rng)
+            tasks = np.concatenate([tasks, extra])
+        return tasks
 
     def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
         return np.ones(tasks.shape[0])

@@ -9,14 +9,15 @@ from typing import Any
 from pdts.errors import UnknownNameError
 from pdts.risk_models import RiskLearnerConfig
 from pdts.samplers.base import TaskSampler
-from pdts.samplers.baselines import DRM, ERM, GDRM
+from pdts.samplers.baselines import DRM, ERM, GDRM, StratifiedERM
 from pdts.samplers.model_based import MPTS, PDTS, ModelBasedSampler, MPTSPlusD, MPTSPlusP
 from pdts.samplers.success import DynamicSampling, MoPPS, PDTSPrompts
 from pdts.seeding import SeedLike
 from pdts.spaces import TaskSpace
 
 SAMPLERS: dict[str, type[TaskSampler]] = {
-    cls.name: cls for cls in (ERM, DRM, GDRM, MPTS, PDTS, MPTSPlusP, MPTSPlusD)
+    cls.name: cls for cls in (ERM, StratifiedERM, DRM, GDRM, MPTS, PDTS, MPTSPlusP,
+                             MPTSPlusD)
 }
 #: samplers whose risks are failure rates in [0, 1] (success-rate rewards, e.g. prompt pools for
 #: GRPO); kept apart from SAMPLERS, whose contract is any finite risk, so benchmarks with
