@@ -4,7 +4,7 @@
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
 #                                       erm-search-cheap erm-search-long
-#                                       erm-search-report fixed-task
+#                                       erm-search-report fixed-task task-range
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
@@ -89,6 +89,14 @@ for step in $steps; do
       python benchmarks/td3_fixed_task.py --env-id pdts/PusherDR-v0 --steps 300000 --net 64,64 \
         --gamma 0.99 --buffer-size 300000 --learning-starts 1000 --eval-episodes 20 \
         --out "$OUT/td3-fixed/pusher-64.json" ;;
+    task-range)  # which part of LunarLander's power range stops the landing? The fixed-task
+      # LunarLander settings, trained on powers uniform in [8, 20] (every power landable) and in
+      # the full [4, 20], evaluated at power 13; about 25 CPU min each
+      mkdir -p "$OUT/td3-fixed"
+      for range in "8 20" "4 20"; do
+        python benchmarks/td3_fixed_task.py --task-range $range --steps 300000 --net 64,64 \
+          --out "$OUT/td3-fixed/lunar-64-range${range// /-}.json"
+      done ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'
 import json, pathlib, sys
