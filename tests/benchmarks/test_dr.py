@@ -326,3 +326,27 @@ def test_load_policy_gives_the_checkpointed_td3_or_names_what_is_missing(tmp_pat
     (run / "checkpoint.pt").unlink()
     with pytest.raises(InputDataError, match="must hold a checkpoint"):
         load_policy(run)
+
+
+def test_the_landable_lunarlander_benchmark_trains_and_validates_on_powers_8_to_20():
+    pytest.importorskip("Box2D")
+    from pdts.benchmarks.registry import get_benchmark
+    from pdts.envs import LANDABLE_LOW
+
+    bench = get_benchmark("lunarlander-landable")
+    for preset in ("default", "paper-methods", "paper"):
+        config = bench.resolve("pdts", 0, preset=preset,
+                               overrides={"n_envs": 1, "validation_tasks": 50,
+                                          "td3.net_arch": [8, 8]})
+        assert config["env_id"] == "pdts/LunarLanderDR-landable-v0"
+    typed = bench.config_class.from_dict(config)
+    space = bench.task_space(typed)
+    assert space.low.tolist() == [LANDABLE_LOW] and space.high.tolist() == [20.0]
+    from pdts.benchmarks.dr import DRExperiment
+
+    exp = DRExperiment(typed)
+    try:
+        assert exp.space.low.tolist() == [LANDABLE_LOW]
+        assert exp.val_tasks.min() >= LANDABLE_LOW and exp.val_tasks.max() <= 20.0
+    finally:
+        exp.close()

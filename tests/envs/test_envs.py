@@ -31,6 +31,7 @@ from pdts.spaces import Box  # noqa: E402
 EXPECTED = {
     "pdts/LunarLanderDR-v0": (8, 2, 1000, [13.0], [5.0]),
     "pdts/LunarLanderDR-authors-v0": (8, 2, 1000, [13.0], [5.0]),
+    "pdts/LunarLanderDR-landable-v0": (8, 2, 1000, [13.0], [10.0]),
     "pdts/PusherDR-v0": (12, 3, 100, [0.01, 0.025], [0.005, 0.012]),
     "pdts/ErgoReacherDR-v0": (
         10, 4, 100, [1.0] * 4 + [18.0] * 4, [0.3, 1.5, 0.2, 2.0, 3, 9, 15, 20]
@@ -74,6 +75,7 @@ def test_register_envs_is_idempotent_and_registers_all_ids():
     register_envs()
     assert {env_id: gym.registry[env_id] for env_id in ENV_IDS} == specs
     assert gym.registry["pdts/LunarLanderDR-authors-v0"].kwargs == {"side_engine_power": 6.0}
+    assert gym.registry["pdts/LunarLanderDR-landable-v0"].kwargs == {"task_low": 8.0}
 
 
 def _python(code: str) -> subprocess.CompletedProcess:

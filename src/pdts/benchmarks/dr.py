@@ -42,7 +42,7 @@ from pdts.experiments import Evaluation, Metric, RunConfig, Schedule, Section, s
 from pdts.risk_models import RiskLearnerConfig
 from pdts.samplers import make_sampler, method_info, sampler_settings
 from pdts.seeding import numpy_rng, seed_sequence, spawn
-from pdts.spaces import TaskSpace
+from pdts.spaces import Box, TaskSpace
 
 VALIDATION_SEED = 3_000_000
 EVAL_EPISODE_SEED = 4_000_000
@@ -186,6 +186,25 @@ class LunarLanderDRBenchmark(DRBenchmark):
     mpts_pool_ratio = 2.5
     pdts_gamma = 8.0
     ood_tasks = tuple(float(p) for p in range(1, 24))
+
+
+class LunarLanderLandableBenchmark(LunarLanderDRBenchmark):
+    """LunarLander DR on main engine powers [8, 20]: the part of the paper's [4, 20] that can be
+    landed at all (below about 7.4 full throttle loses to gravity). Not a paper benchmark: the
+    place to compare samplers at a budget where ERM lands (docs/results/dr.md). The same
+    settings and presets as `lunarlander-dr-v0`, with this range's env in every preset (the
+    authors' side engine is not used here)."""
+
+    name = "lunarlander-landable-v0"
+    env_id = paper_env_id = "pdts/LunarLanderDR-landable-v0"
+
+    def task_space(self, config: RunConfig) -> TaskSpace:
+        try:
+            from pdts.envs import LANDABLE_LOW
+            space = super().task_space(config)
+        except ImportError as exc:
+            raise _missing() from exc
+        return Box([LANDABLE_LOW], space.high, names=space.names)
 
 
 class PusherDRBenchmark(DRBenchmark):

@@ -10,6 +10,7 @@ from pdts.errors import UnknownNameError
 _BENCHMARKS: dict[str, str | type[Benchmark]] = {
     "sinusoid-v0": "pdts.benchmarks.sinusoid:SinusoidBenchmark",
     "lunarlander-dr-v0": "pdts.benchmarks.dr:LunarLanderDRBenchmark",
+    "lunarlander-landable-v0": "pdts.benchmarks.dr:LunarLanderLandableBenchmark",
     "pusher-dr-v0": "pdts.benchmarks.dr:PusherDRBenchmark",
     "ergoreacher-dr-v0": "pdts.benchmarks.dr:ErgoReacherDRBenchmark",
     "landscapes-v0": "pdts.landscapes.benchmark:LandscapesBenchmark",
@@ -23,6 +24,7 @@ _BENCHMARKS: dict[str, str | type[Benchmark]] = {
 _ALIASES = {
     "sinusoid": "sinusoid-v0",
     "lunarlander": "lunarlander-dr-v0",
+    "lunarlander-landable": "lunarlander-landable-v0",
     "pusher": "pusher-dr-v0",
     "ergoreacher": "ergoreacher-dr-v0",
     "landscapes": "landscapes-v0",

@@ -4,6 +4,9 @@
   (`LunarLanderDR(task_low=1, task_high=23)` for the out-of-distribution test.)
 - `pdts/LunarLanderDR-authors-v0`: the same with side engine power 6.0, as in the authors' code
   (gymnasium's is 0.6).
+- `pdts/LunarLanderDR-landable-v0`: main engine power in [8, 20] only. Below about 7.4 the main
+  engine at full throttle is weaker than gravity, so a fifth of the paper's range ends in a crash
+  whatever the policy does (`benchmarks/lunar_physics.py`, docs/results/dr.md); not the paper's.
 - `pdts/PusherDR-v0`: puck frictionloss in [0.004, 0.01] and damping in [0.01, 0.025], default
   (0.01, 0.025); obs 12, act 3; 100 steps.
 - `pdts/ErgoReacherDR-v0`: 4 servo force limits in [0.1, 2] N m, then 4 max joint velocities in
@@ -29,9 +32,13 @@ from typing import Any
 
 from pdts.errors import MissingDependencyError
 
+#: the lowest main engine power of `pdts/LunarLanderDR-landable-v0` (thrust/weight 1.08)
+LANDABLE_LOW = 8.0
+
 ENV_IDS = (
     "pdts/LunarLanderDR-v0",
     "pdts/LunarLanderDR-authors-v0",
+    "pdts/LunarLanderDR-landable-v0",
     "pdts/PusherDR-v0",
     "pdts/ErgoReacherDR-v0",
 )
@@ -44,6 +51,8 @@ _SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = (
         1000,
         {"side_engine_power": 6.0},
     ),
+    ("pdts/LunarLanderDR-landable-v0", "pdts.envs.lunar_lander:LunarLanderDR", 1000,
+     {"task_low": LANDABLE_LOW}),
     ("pdts/PusherDR-v0", "pdts.envs.pusher:PusherDR", 100, {}),
     ("pdts/ErgoReacherDR-v0", "pdts.envs.ergo_reacher:ErgoReacherDR", 100, {}),
 )
