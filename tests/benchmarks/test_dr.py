@@ -111,6 +111,25 @@ def test_fused_adam_reaches_every_optimizer_and_old_runs_read_as_unfused(tmp_pat
     assert lunar.config_class.upgrade(stored) == config
 
 
+def test_random_warmup_steps_are_sb3s_uniform_exploration_and_old_runs_read_as_none(tmp_path):
+    lunar = get_benchmark("lunarlander")
+    first_actions = {}
+    for steps in (0, 50):
+        exp = _experiment(lunar, "erm", "default", **{"td3.random_warmup_steps": steps})
+        assert exp.model.learning_starts == steps  # SB3 acts uniformly below it
+        exp.model.learn(20, callback=exp.callback)
+        first_actions[steps] = exp.model.replay_buffer.actions[:20].copy()
+        exp.close()
+    # policy + noise 0.1 from a fresh actor keeps every action near the actor's output; uniform
+    # actions fill [-1, 1]
+    spread = {k: float(v[..., 0].max() - v[..., 0].min()) for k, v in first_actions.items()}
+    assert spread[50] > 1.0 > spread[0]
+    config = lunar.resolve("erm", 0)
+    stored = json.loads(json.dumps(config))
+    del stored["td3"]["random_warmup_steps"]
+    assert lunar.config_class.upgrade(stored) == config
+
+
 def test_default_preset_builds_samplers_with_library_defaults():
     pusher = get_benchmark("pusher")
     for method in ("pdts", "mpts"):

@@ -75,6 +75,12 @@ class TD3Config(Section):
                               "or from NumPy's global stream like SB3's buffers (the paper "
                               "presets: reproduces the published numbers)",
                               choices=("own", "sb3-global"))
+    # 0 by default, so that every stored run reads as it ran (the authors explore with policy +
+    # noise from the first step); rl-baselines3-zoo's TD3 takes its learning_starts as uniformly
+    # random actions, docs/results/dr.md measures what that does
+    random_warmup_steps: int = setting(0, "environment steps of uniformly random actions at the "
+                                       "start (SB3's learning_starts exploration)", minimum=0,
+                                       added="2026-12-18")
     # off by default, so that every stored run reads as it ran; docs/results/dr.md measures it
     fused_adam: bool = setting(False, "torch's fused Adam kernel for actor and critics (faster "
                                "updates at small widths; rounds differently from the loop)",
@@ -357,7 +363,8 @@ class DRExperiment:
         act_dim = self.venv.action_space.shape[0]
         self.model = TD3(
             "MlpPolicy", self.venv, learning_rate=td3.learning_rate,
-            buffer_size=_buffer_size(cfg), learning_starts=0, batch_size=td3.batch_size,
+            buffer_size=_buffer_size(cfg), learning_starts=td3.random_warmup_steps,
+            batch_size=td3.batch_size,
             tau=td3.tau, gamma=td3.gamma, train_freq=(td3.train_freq, "step"),
             gradient_steps=td3.gradient_steps,
             action_noise=NormalActionNoise(np.zeros(act_dim),
