@@ -65,6 +65,9 @@ def main() -> None:
                         help="the fixed task (default: the env's reference task)")
     parser.add_argument("--task-range", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
                         help="train on a 1-d task uniform in [LOW, HIGH] per episode")
+    parser.add_argument("--n-envs", type=int, default=1,
+                        help="parallel envs (DummyVecEnv), with as many gradient steps per "
+                             "vector step: one update per transition, as the DR benchmark runs")
     parser.add_argument("--steps", type=int, default=300_000)
     parser.add_argument("--net", type=_widths, default=[64, 64])
     parser.add_argument("--gamma", type=float, default=0.98)
@@ -79,7 +82,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.task_range is not None and not args.task_range[0] <= args.task_range[1]:
         parser.error(f"--task-range must be LOW <= HIGH; got {args.task_range}")
-    for name in ("steps", "eval_every", "eval_episodes", "buffer_size"):
+    for name in ("steps", "eval_every", "eval_episodes", "buffer_size", "n_envs"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
 
@@ -132,13 +135,22 @@ def main() -> None:
                 evaluate(self.model, self.num_timesteps)
             return True
 
-    env = make_env()
-    if args.task_range is not None:
-        env = UniformTask(env, *args.task_range, seed=args.seed)
+    def make_train_env(rank: int = 0) -> gym.Env:
+        env = make_env()
+        if args.task_range is not None:
+            env = UniformTask(env, *args.task_range, seed=args.seed + rank)
+        return env
+
+    if args.n_envs == 1:
+        env = make_train_env()
+    else:
+        from stable_baselines3.common.vec_env import DummyVecEnv
+        env = DummyVecEnv([lambda rank=rank: make_train_env(rank) for rank in range(args.n_envs)])
     n_actions = env.action_space.shape[0]
     model = TD3(
         "MlpPolicy", env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
-        learning_starts=args.learning_starts, gamma=args.gamma, train_freq=1, gradient_steps=1,
+        learning_starts=args.learning_starts, gamma=args.gamma, train_freq=1,
+        gradient_steps=args.n_envs,
         action_noise=NormalActionNoise(np.zeros(n_actions), args.noise * np.ones(n_actions)),
         policy_kwargs={"net_arch": args.net}, seed=args.seed, device="cpu", verbose=0,
     )
