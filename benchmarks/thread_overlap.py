@@ -59,7 +59,7 @@ def main() -> None:
     features = torch.rand(1024, 128)
     work = {
         # the sampler's proposal step (nothing else uses this sampler while the thread runs)
-        "draw": sampler._propose,
+        "draw": sampler.sample,
         "cos": lambda: features.clone().cos_(),
     }
 

@@ -28,7 +28,7 @@ class ERM(TaskSampler):
         return np.ones(tasks.shape[0])
 
 
-class StratifiedERM(TaskSampler):
+class StratifiedERM(ERM):
     """ERM with stratified batches: each batch is a Latin hypercube of `B` tasks in a `Box`
     (every coordinate's range cut into `B` equal strata, one task in each, at a uniform position
     within it), or `B` distinct tasks of a finite space. Every task is still uniform on its own,
@@ -54,9 +54,6 @@ class StratifiedERM(TaskSampler):
             extra = self.space.sample(self.batch_size - tasks.shape[0], self._rng)
             tasks = np.concatenate([tasks, extra])
         return tasks
-
-    def _observe(self, tasks: np.ndarray, risks: np.ndarray) -> np.ndarray:
-        return np.ones(tasks.shape[0])
 
 
 class DRM(TaskSampler):
