@@ -132,24 +132,22 @@ def main() -> None:
 
 
 def validation_scores(env, episodes: int) -> dict[str, float]:
-    """The heuristic scored as `DRExperiment.evaluate` scores a policy: its validation tasks and
-    episode seeds (`_rollouts`: task j's episode e has seed EVAL_EPISODE_SEED + j E + e)."""
-    from pdts.benchmarks.dr import DRConfig, EVAL_EPISODE_SEED, episode_returns
-    from pdts.envs.lunar_lander import LunarLanderDR
-    from pdts.metrics import cvar
-    from pdts.seeding import numpy_rng, seed_sequence
+    """The heuristic scored as `DRExperiment.evaluate` scores a policy: the validation tasks of
+    `env`'s own range and the evaluation's episode seeds (`pdts.benchmarks.dr`)."""
+    import gymnasium as gym
 
-    cfg = DRConfig()
-    tasks = LunarLanderDR.task_space.sample(cfg.validation_tasks,
-                                            numpy_rng(seed_sequence(cfg.validation_seed)))
+    from pdts.benchmarks.dr import DRConfig, episode_returns, episode_seed, validation_tasks
+    from pdts.metrics import cvar
+
+    space = gym.make(env.spec.id).unwrapped.task_space  # `env` was widened for the sweep
+    tasks = validation_tasks(DRConfig(), space)
     policy = HeuristicLander(env)
-    per_task = np.array([episode_returns(policy, env, [EVAL_EPISODE_SEED + j * episodes + e
+    per_task = np.array([episode_returns(policy, env, [episode_seed(j, e, episodes)
                                                        for e in range(episodes)],
                                          {"task": task})[0].mean()
                          for j, task in enumerate(tasks)])
     return {"mean": float(per_task.mean()),
             **{f"cvar{a}": cvar(per_task, a, returns=True) for a in (0.5, 0.7, 0.9)}}
-
 
 if __name__ == "__main__":
     main()

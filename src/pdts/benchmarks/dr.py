@@ -308,6 +308,17 @@ def episode_returns(model: Any, env: Any, seeds: Any, options: dict[str, Any] | 
     return np.asarray(returns), (np.asarray(successes) if successes else None)
 
 
+def validation_tasks(cfg: DRConfig, space: TaskSpace) -> np.ndarray:
+    """A run's fixed held-out tasks: `cfg.validation_tasks` draws from `space`, seeded by
+    `cfg.validation_seed` alone (the same for every method and run)."""
+    return space.sample(cfg.validation_tasks, numpy_rng(seed_sequence(cfg.validation_seed)))
+
+
+def episode_seed(task: int, episode: int, episodes: int, seed0: int = EVAL_EPISODE_SEED) -> int:
+    """The reset seed of evaluation episode `episode` (of `episodes`) on task number `task`."""
+    return seed0 + task * episodes + episode
+
+
 def _int_seed(seq: np.random.SeedSequence) -> int:
     return int(seq.generate_state(1)[0] % (2**31 - 1))
 
@@ -378,8 +389,7 @@ class DRExperiment:
             target_noise_clip=td3.target_noise_clip, seed=_int_seed(s_model), device="cpu",
             verbose=0,
         )
-        self.val_tasks = self.space.sample(cfg.validation_tasks,
-                                           numpy_rng(seed_sequence(cfg.validation_seed)))
+        self.val_tasks = validation_tasks(cfg, self.space)
         self._eval_pools: dict[str, list[Any]] = {}
         self.recent_returns: deque[float] = deque(maxlen=100)
         self.window_pearson: list[float] = []
@@ -481,7 +491,7 @@ class DRExperiment:
         for start in range(0, len(jobs), size):
             group = jobs[start:start + size]
             obs = np.stack([
-                np.asarray(envs[k].reset(seed=seed0 + j * episodes + e,
+                np.asarray(envs[k].reset(seed=episode_seed(j, e, episodes, seed0),
                                          options={"task": tasks[j]})[0])
                 for k, (j, e) in enumerate(group)
             ])
