@@ -85,6 +85,9 @@ def main() -> None:
     for name in ("steps", "eval_every", "eval_episodes", "buffer_size", "n_envs"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be >= 1; got {getattr(args, name)}")
+    if args.eval_every % args.n_envs:  # SB3 counts steps n_envs at a time
+        parser.error(f"--eval-every must be a multiple of --n-envs; got {args.eval_every} and "
+                     f"{args.n_envs}")
 
     import gymnasium as gym
     import torch
