@@ -8,7 +8,7 @@
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
-#                                       lunar-zoo64 lunar-landable
+#                                       lunar-zoo64 lunar-landable-n10 lunar-landable
 #   report export
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
@@ -149,17 +149,18 @@ PY
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set td3.buffer_rng=sb3-global \
         --set "total_steps=$ERGO_LEARN_STEPS" --set eval_every_steps=25000 --set eval_episodes=2 \
         --tag lib --out "$OUT/dr-ergo-learn-$ERGO_LEARN_STEPS" --resume ;;
-    lunar-zoo64|lunar-landable)
+    lunar-zoo64|lunar-landable-n10)
       # lunar-zoo64: the LunarLander grid on f64-zoo's TD3 (the one that approaches landing,
-      # dr.md). lunar-landable: the same on powers [8, 20] only (lunarlander-landable-v0: the
-      # part of the range that can be landed; ERM lands there by 1e5 steps, dr.md). ERM and PDTS
+      # dr.md). lunar-landable-n10: the same on powers [8, 20] only (lunarlander-landable-v0:
+      # the part of the range that can be landed); its 10-env schedule hovers there (dr.md), so
+      # the landable grid is lunar-landable below. ERM and PDTS
       # first, one seed at a time so that finished seeds pair up; then MPTS, DRM, GDRM
       # (LUNAR_ZOO_METHODS). A fixed 2e5 buffer, so that later sessions can lengthen it with
       # --extend; the risk-model methods' 10 % warm-up (3e4 steps) must then stay 3e4 steps:
       # LUNAR_ZOO_STEPS=1000000 LUNAR_ZOO_WARMUP=0.03 LUNAR_ZOO_EXTEND=--extend. About 12 min of
       # one core per 3e5-step run on a quiet machine
       if [ "$step" = lunar-zoo64 ]; then bench=lunarlander; out=dr-lunar-zoo64
-      else bench=lunarlander-landable; out=dr-lunar-landable; fi
+      else bench=lunarlander-landable; out=dr-lunar-landable; fi  # (the n10 runs' directory)
       read -r -a zoo_methods <<< "${LUNAR_ZOO_METHODS:-erm pdts}"
       for seed in "${LEARN_SEEDS[@]}"; do
         for method in "${zoo_methods[@]}"; do
@@ -172,6 +173,25 @@ PY
             --set td3.buffer_size=200000 --set td3.learning_starts=10000 --set td3.fused_adam=true \
             --set "total_steps=${LUNAR_ZOO_STEPS:-300000}" "${warm[@]}" --set eval_every_steps=50000 \
             --set eval_episodes=2 --out "$OUT/$out" --resume ${LUNAR_ZOO_EXTEND:-}
+        done
+      done ;;
+    lunar-landable)
+      # The LunarLander grid on the landable powers [8, 20] (lunarlander-landable-v0) at the
+      # schedule with which plain SB3 TD3 lands there (dr.md): one env, one gradient step per
+      # transition, f64-zoo's TD3 (64-64, gamma 0.98, Adam 1e-3, 2e5 buffer, 1e4 learning
+      # starts) with 1e4 uniform-random warm-up actions. One method per call so that two calls
+      # (LUNAR_LANDABLE_METHODS=erm / =pdts) share the two cores and finished seeds pair up.
+      # About 30 min of one core per 3e5-step run.
+      read -r -a land_methods <<< "${LUNAR_LANDABLE_METHODS:-erm pdts}"
+      for seed in "${LEARN_SEEDS[@]}"; do
+        for method in "${land_methods[@]}"; do
+          pdts grid lunarlander-landable "${PRESET[@]}" --methods "$method" --seeds "$seed" \
+            --backend serial --set n_envs=1 --set td3.gradient_steps=1 \
+            --set td3.learning_rate=0.001 --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
+            --set td3.buffer_size=200000 --set td3.learning_starts=10000 \
+            --set td3.random_warmup_steps=10000 --set "total_steps=${LUNAR_LANDABLE_STEPS:-300000}" \
+            --set eval_every_steps=50000 --set eval_episodes=2 --out "$OUT/dr-lunar-landable-n1" \
+            --resume ${LUNAR_LANDABLE_EXTEND:-}
         done
       done ;;
     report)
