@@ -4,7 +4,7 @@
 #   budget runs (docs/results/dr.md, 1 update per 10 transitions): lunar lunar-full pusher
 #   issue 11 (1 update per transition): td3-speed erm-search erm-search-next erm-search-zoo
 #                                       erm-search-cheap erm-search-long
-#                                       erm-search-report fixed-task task-range noise-n10
+#                                       erm-search-report fixed-task task-range
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
@@ -96,16 +96,6 @@ for step in $steps; do
       for range in "8 20" "4 20"; do
         python benchmarks/td3_fixed_task.py --task-range $range --steps 300000 --net 64,64 \
           --out "$OUT/td3-fixed/lunar-64-range${range// /-}.json"
-      done ;;
-    noise-n10)  # is the 10-env schedule's trouble SB3's shared exploration noise? Plain SB3 TD3
-      # at 10 envs x 10 gradient steps per vector step on [8, 20], with one noise draw per
-      # sub-env (VectorizedActionNoise), seeds 0 and 1, 1.5e5 steps; about 8 CPU min each
-      mkdir -p "$OUT/td3-fixed"
-      for seed in 0 1; do
-        suffix=$([ "$seed" = 0 ] && echo "" || echo "-s$seed")
-        python benchmarks/td3_fixed_task.py --task-range 8 20 --n-envs 10 --per-env-noise \
-          --steps 150000 --net 64,64 --seed "$seed" \
-          --out "$OUT/td3-fixed/lunar-64-range8-20-n10-pe$suffix.json"
       done ;;
     erm-search-report)  # the learning curves as a table, unfinished runs included
       python - "$OUT/dr-erm-search" <<'PY'

@@ -13,8 +13,6 @@ deterministic episodes on the same task:
 `--task-range LOW HIGH` trains on a 1-d task drawn uniformly from [LOW, HIGH] at every reset
 instead (plain uniform domain randomisation, the script's own seeded generator), still
 evaluating on the fixed task: which part of a randomisation range stops the learning.
-`--n-envs N` steps N sub-envs with N gradient steps per vector step (the DR benchmark's schedule);
-`--per-env-noise` gives each its own exploration noise.
 
 Prints one line per evaluation (env steps, mean and min return, the success rate where the env
 reports `is_success`, CPU-seconds so far) and writes
@@ -77,9 +75,6 @@ def main() -> None:
     parser.add_argument("--buffer-size", type=int, default=200_000)
     parser.add_argument("--learning-starts", type=int, default=10_000)
     parser.add_argument("--noise", type=float, default=0.1)
-    parser.add_argument("--per-env-noise", action="store_true",
-                        help="an independent noise draw per sub-env (SB3's VectorizedActionNoise)"
-                             "; without it SB3 gives all --n-envs sub-envs the same vector")
     parser.add_argument("--eval-every", type=int, default=25_000)
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
@@ -98,7 +93,7 @@ def main() -> None:
     import torch
     from stable_baselines3 import TD3
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+    from stable_baselines3.common.noise import NormalActionNoise
 
     import pdts.envs  # noqa: F401  (registers the pdts envs)
     from pdts.benchmarks.dr import episode_returns
@@ -155,14 +150,11 @@ def main() -> None:
         from stable_baselines3.common.vec_env import DummyVecEnv
         env = DummyVecEnv([lambda rank=rank: make_train_env(rank) for rank in range(args.n_envs)])
     n_actions = env.action_space.shape[0]
-    noise = NormalActionNoise(np.zeros(n_actions), args.noise * np.ones(n_actions))
-    if args.per_env_noise:  # else SB3 gives every sub-env the same noise vector
-        noise = VectorizedActionNoise(noise, args.n_envs)
     model = TD3(
         "MlpPolicy", env, learning_rate=args.learning_rate, buffer_size=args.buffer_size,
         learning_starts=args.learning_starts, gamma=args.gamma, train_freq=1,
         gradient_steps=args.n_envs,
-        action_noise=noise,
+        action_noise=NormalActionNoise(np.zeros(n_actions), args.noise * np.ones(n_actions)),
         policy_kwargs={"net_arch": args.net}, seed=args.seed, device="cpu", verbose=0,
     )
     evaluate(model, 0)

@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("gymnasium")
@@ -131,21 +130,18 @@ def test_random_warmup_steps_are_sb3s_uniform_exploration_and_old_runs_read_as_n
     assert lunar.config_class.upgrade(stored) == config
 
 
-def test_action_noise_per_env_draws_one_vector_per_sub_env_and_old_runs_read_as_shared():
+def test_each_training_sub_env_explores_with_its_own_noise_draw():
+    """SB3 wraps the benchmark's NormalActionNoise in a VectorizedActionNoise when learning
+    starts on several envs, so sub-envs do not share one noise vector (dr.md relies on it)."""
+    from stable_baselines3.common.noise import VectorizedActionNoise
+
     lunar = get_benchmark("lunarlander")
-    rows = {}
-    for mode in ("shared", "per-env"):
-        exp = _experiment(lunar, "erm", "default", n_envs=3, **{"td3.action_noise": mode})
-        draw = np.broadcast_to(exp.model.action_noise(), (3, 2))
-        rows[mode] = len({tuple(row) for row in draw})
-        exp.close()
-    assert rows == {"shared": 1, "per-env": 3}
-    config = lunar.resolve("erm", 0)
-    stored = json.loads(json.dumps(config))
-    del stored["td3"]["action_noise"]
-    assert lunar.config_class.upgrade(stored) == config
-    with pytest.raises(InputDataError, match="action_noise"):
-        lunar.resolve("erm", 0, overrides={"td3.action_noise": "independent"})
+    exp = _experiment(lunar, "erm", "default", n_envs=3)
+    exp.model.learn(6, callback=exp.callback)
+    noise = exp.model.action_noise
+    assert isinstance(noise, VectorizedActionNoise) and noise.n_envs == 3
+    assert len({tuple(row) for row in noise()}) == 3
+    exp.close()
 
 
 def test_default_preset_builds_samplers_with_library_defaults():

@@ -57,13 +57,11 @@ def test_fixed_task_curve_and_policy_returns_run_on_tiny_budgets(tmp_path):
     assert [r["steps"] for r in curve] == [0, 100, 200] and "success" in curve[0]
     ranged = tmp_path / "ranged.json"
     proc = subprocess.run(args[:-1] + [str(ranged), "--env-id", "pdts/LunarLanderDR-v0",
-                                       "--task-range", "8", "20", "--n-envs", "2",
-                                       "--per-env-noise"],
+                                       "--task-range", "8", "20", "--n-envs", "2"],
                           capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stderr
     ranged_run = json.loads(ranged.read_text())
     assert ranged_run["args"]["task_range"] == [8.0, 20.0] and ranged_run["args"]["n_envs"] == 2
-    assert ranged_run["args"]["per_env_noise"] is True
     assert [r["steps"] for r in ranged_run["curve"]] == [0, 100, 200]
     bad = subprocess.run(args[:-1] + [str(ranged), "--task-range", "20", "8"],
                          capture_output=True, text=True, timeout=120, check=False)

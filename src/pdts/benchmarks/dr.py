@@ -81,12 +81,6 @@ class TD3Config(Section):
     random_warmup_steps: int = setting(0, "environment steps of uniformly random actions at the "
                                        "start (SB3's learning_starts exploration)", minimum=0,
                                        added="2026-12-18")
-    # shared by default, so that every stored run reads as it ran: SB3's NormalActionNoise on
-    # a vector env draws one vector for all sub-envs (as in the authors' code), so their
-    # exploration is correlated; VectorizedActionNoise draws one per sub-env
-    action_noise: str = setting("shared", "Gaussian exploration noise across the training "
-                                "sub-envs: one draw for all of them, or one per sub-env",
-                                choices=("shared", "per-env"), added="2026-12-21")
     # off by default, so that every stored run reads as it ran; docs/results/dr.md measures it
     fused_adam: bool = setting(False, "torch's fused Adam kernel for actor and critics (faster "
                                "updates at small widths; rounds differently from the loop)",
@@ -343,7 +337,7 @@ class DRExperiment:
         try:
             import gymnasium  # noqa: F401
             from stable_baselines3 import TD3
-            from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+            from stable_baselines3.common.noise import NormalActionNoise
             from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
             import pdts.envs  # noqa: F401  (registers the ids)
@@ -378,16 +372,14 @@ class DRExperiment:
             functools.partial(make_dr_env, cfg.env_id, cfg.max_episode_steps), cfg.n_envs,
             vec_cls)
         act_dim = self.venv.action_space.shape[0]
-        noise = NormalActionNoise(np.zeros(act_dim), td3.action_noise_sigma * np.ones(act_dim))
-        if td3.action_noise == "per-env":
-            noise = VectorizedActionNoise(noise, cfg.n_envs)
         self.model = TD3(
             "MlpPolicy", self.venv, learning_rate=td3.learning_rate,
             buffer_size=_buffer_size(cfg), learning_starts=td3.random_warmup_steps,
             batch_size=td3.batch_size,
             tau=td3.tau, gamma=td3.gamma, train_freq=(td3.train_freq, "step"),
             gradient_steps=td3.gradient_steps,
-            action_noise=noise,
+            action_noise=NormalActionNoise(np.zeros(act_dim),
+                                           td3.action_noise_sigma * np.ones(act_dim)),
             replay_buffer_class=TaskReplayBuffer,
             replay_buffer_kwargs={"sb3_global_rng": td3.buffer_rng == "sb3-global"},
             policy_kwargs={"net_arch": list(td3.net_arch),
