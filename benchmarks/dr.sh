@@ -181,11 +181,19 @@ PY
       # transition, f64-zoo's TD3 (64-64, gamma 0.98, Adam 1e-3, 2e5 buffer, 1e4 learning
       # starts) with 1e4 uniform-random warm-up actions. One method per call so that two calls
       # (LUNAR_LANDABLE_METHODS=erm / =pdts) share the two cores and finished seeds pair up.
-      # About 30 min of one core per 3e5-step run.
+      # About 75 min of one core per 3e5-step run (two runs side by side, 2026-12-21). A
+      # shorter budget that later sessions lengthen with --extend must keep the model-based
+      # methods' warm-up at 3e4 steps (10 % of 3e5), e.g. LUNAR_LANDABLE_STEPS=200000
+      # LUNAR_LANDABLE_WARMUP=0.15, then LUNAR_LANDABLE_STEPS=300000 LUNAR_LANDABLE_WARMUP=0.1
+      # LUNAR_LANDABLE_EXTEND=--extend.
       read -r -a land_methods <<< "${LUNAR_LANDABLE_METHODS:-erm pdts}"
       for seed in "${LEARN_SEEDS[@]}"; do
         for method in "${land_methods[@]}"; do
-          pdts grid lunarlander-landable "${PRESET[@]}" --methods "$method" --seeds "$seed" \
+          warm=()
+          if [[ -n "${LUNAR_LANDABLE_WARMUP:-}" && $method =~ ^(mpts|pdts) ]]; then
+            warm=(--set "warmup_fraction=$LUNAR_LANDABLE_WARMUP")
+          fi
+          pdts grid lunarlander-landable "${PRESET[@]}" --methods "$method" --seeds "$seed" "${warm[@]}" \
             --backend serial --set n_envs=1 --set td3.gradient_steps=1 \
             --set td3.learning_rate=0.001 --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
             --set td3.buffer_size=200000 --set td3.learning_starts=10000 \
