@@ -243,3 +243,23 @@ def test_provenance_names_no_commit_for_a_package_outside_its_own_checkout(monke
         assert prov.provenance()["commit"] is None and prov.provenance()["dirty"] is None
     finally:
         prov.provenance.cache_clear()
+
+
+def test_a_run_records_the_checkout_it_started_on_not_the_one_it_ended_on(tmp_path, monkeypatch):
+    import pdts.provenance as prov
+
+    head = ["a" * 40]
+    answers = {"ls-files": "provenance.py", "status": ""}
+    monkeypatch.setattr(prov, "_git", lambda *args: answers.get(args[0], head[0]))
+
+    class Moving(Toy):
+        def train(self, until):
+            head[0] = "b" * 40  # commits land while the run trains
+            super().train(until)
+
+    prov.provenance.cache_clear()
+    try:
+        result = run(Moving, CONFIG, RunDir(tmp_path))
+    finally:
+        prov.provenance.cache_clear()
+    assert result["provenance"]["commit"] == "a" * 40

@@ -113,6 +113,9 @@ def run(build: Callable[[], Experiment], config: dict[str, Any], run_dir: RunDir
     """Run `build()` to the end of its budget in `run_dir` (continuing its checkpoint if
     `resume`) and return the result that was written. `upgrade`: see `RunDir.start`."""
     checkpoint = run_dir.start(config, resume=resume, upgrade=upgrade)
+    # read the checkout now (cached for the process): a run of hours ends on the code it
+    # imported, however far the checkout has moved on by the time the result is written
+    provenance()
     experiment = build()
     try:
         loop = _Loop(experiment, config, run_dir, progress)
