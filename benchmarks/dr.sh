@@ -32,6 +32,12 @@ read -r -a LEARN_SEEDS <<< "${LEARN_SEEDS:-0 1 2 3 4}"  # e.g. LEARN_SEEDS="0 1 
 # the ERM search: 1 seed, evaluation every 2.5e4 steps on the 100 validation tasks, 1 episode each
 SEARCH=(--methods erm --seeds 0 --backend serial --set total_steps=300000
         --set eval_every_steps=25000 --set eval_episodes=1 "${LEARN[@]}")
+# `warm`: the --set that overrides the model-based methods' uniform warm-up fraction with $2
+# (nothing when $2 is empty or $1 trains no risk model)
+model_warmup() {
+  warm=()
+  if [[ -n "$2" && $1 =~ ^(mpts|pdts) ]]; then warm=(--set "warmup_fraction=$2"); fi
+}
 steps=${*:-lunar report}
 for step in $steps; do
   case $step in
@@ -208,10 +214,7 @@ PY
       read -r -a zoo_methods <<< "${LUNAR_ZOO_METHODS:-erm pdts}"
       for seed in "${LEARN_SEEDS[@]}"; do
         for method in "${zoo_methods[@]}"; do
-          warm=()
-          if [[ -n "${LUNAR_ZOO_WARMUP:-}" && $method =~ ^(mpts|pdts) ]]; then
-            warm=(--set "warmup_fraction=$LUNAR_ZOO_WARMUP")
-          fi
+          model_warmup "$method" "${LUNAR_ZOO_WARMUP:-}"
           pdts grid "$bench" "${PRESET[@]}" --methods "$method" --seeds "$seed" --backend serial \
             "${LEARN[@]}" --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
             --set td3.buffer_size=200000 --set td3.learning_starts=10000 --set td3.fused_adam=true \
@@ -225,7 +228,7 @@ PY
       # transition, f64-zoo's TD3 (64-64, gamma 0.98, Adam 1e-3, 2e5 buffer, 1e4 learning
       # starts) with 1e4 uniform-random warm-up actions. One method per call so that two calls
       # (LUNAR_LANDABLE_METHODS=erm / =pdts) share the two cores and finished seeds pair up.
-      # About 75 min of one core per 3e5-step run (two runs side by side, 2026-12-21). A
+      # About 81 min per 3e5-step run with two runs side by side (2026-12-21). A
       # shorter budget that later sessions lengthen with --extend must keep the model-based
       # methods' warm-up at 3e4 steps (10 % of 3e5), e.g. LUNAR_LANDABLE_STEPS=200000
       # LUNAR_LANDABLE_WARMUP=0.15, then LUNAR_LANDABLE_STEPS=300000 LUNAR_LANDABLE_WARMUP=0.1
@@ -233,10 +236,7 @@ PY
       read -r -a land_methods <<< "${LUNAR_LANDABLE_METHODS:-erm pdts}"
       for seed in "${LEARN_SEEDS[@]}"; do
         for method in "${land_methods[@]}"; do
-          warm=()
-          if [[ -n "${LUNAR_LANDABLE_WARMUP:-}" && $method =~ ^(mpts|pdts) ]]; then
-            warm=(--set "warmup_fraction=$LUNAR_LANDABLE_WARMUP")
-          fi
+          model_warmup "$method" "${LUNAR_LANDABLE_WARMUP:-}"
           pdts grid lunarlander-landable "${PRESET[@]}" --methods "$method" --seeds "$seed" "${warm[@]}" \
             --backend serial --set n_envs=1 --set td3.gradient_steps=1 \
             --set td3.learning_rate=0.001 --set 'td3.net_arch=[64,64]' --set td3.gamma=0.98 \
