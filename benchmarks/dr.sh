@@ -120,48 +120,12 @@ for path in sorted(pathlib.Path(sys.argv[1]).rglob("config.json")):
 PY
       ;;
     landable-report)  # the lunar-landable runs compared at one budget point (LANDABLE_AT, default
-      # 2e5 steps: every run has an evaluation there, whatever its own budget), paired by seed;
-      # TD3's return swings between evaluations, so also the mean CVaR_0.9 of the evaluations
-      # from LANDABLE_FROM (default 1e5) to LANDABLE_AT
-      python - "${LANDABLE_AT:-200000}" "${LANDABLE_FROM:-100000}" "$OUT"/dr-lunar-landable-n1* <<'PY'
-import pathlib, sys
-import numpy as np
-from pdts.runs import RunDir
-at, start, roots = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3:]
-rows, spans = {}, {}
-for root in roots:
-    for path in sorted(pathlib.Path(root).rglob("config.json")):
-        records = [r for r in RunDir(path.parent).read_metrics() if r["kind"] == "eval"]
-        evals = [r for r in records if r["iteration"] == at]
-        if evals:
-            key = (path.parent.parent.name, int(path.parent.name[4:]))
-            rows[key] = evals[-1]
-            spans[key] = float(np.mean([r["test_cvar0.9"] for r in records
-                                        if start <= r["iteration"] <= at]))
-print(f"at {at} env steps; span: the mean CVaR_0.9 of the evaluations from {start} to {at}")
-print("| method | seed | mean | cvar0.5 | cvar0.9 | worst task | cvar0.9, span |")
-print("|---|---|---|---|---|---|---|")
-for (method, seed), r in sorted(rows.items()):
-    print(f"| {method} | {seed} | {r['test_mean']:.1f} | {r['test_cvar0.5']:.1f} | "
-          f"{r['test_cvar0.9']:.1f} | {r['test_min']:.1f} | {spans[(method, seed)]:.1f} |")
-methods = sorted({m for m, _ in rows})
-for method in methods:
-    v = np.array([rows[k]["test_cvar0.9"] for k in sorted(rows) if k[0] == method])
-    se = v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
-    print(f"{method}: CVaR_0.9 {v.mean():.1f} +- {se:.1f} over {len(v)} seeds")
-if "erm" in methods:
-    for method in methods:
-        seeds = sorted(s for m, s in rows if m == method and ("erm", s) in rows)
-        if method == "erm" or not seeds:
-            continue
-        for name, of in (("at the point", lambda k: rows[k]["test_cvar0.9"]),
-                         ("over the span", lambda k: spans[k])):
-            d = np.array([of((method, s)) - of(("erm", s)) for s in seeds])
-            se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
-            print(f"{method} - erm, CVaR_0.9 {name}, paired: {d.mean():+.1f} +- {se:.1f} "
-                  f"(better on {int((d > 0).sum())}/{len(d)} seeds)")
-PY
-      ;;
+      # 2e5 steps: every run has an evaluation there, whatever its own budget), paired by seed
+      # against ERM; TD3's return swings between evaluations, so also the mean of the
+      # evaluations from LANDABLE_FROM (default 1e5) to LANDABLE_AT (`pdts report --at
+      # --span-from`; the report goes to stdout)
+      pdts report "$OUT/dr-lunar-landable-n1" --at "${LANDABLE_AT:-200000}" \
+        --span-from "${LANDABLE_FROM:-100000}" --no-plots --out "$(mktemp -d)" ;;
     pusher-erm|ergo-erm)  # does ERM learn Pusher / ErgoReacher at this schedule? 1 seed, 3e5
       # steps, about 25 CPU min each; eval records carry test_success (puck on the goal disc /
       # tip within 0.016 m at the episode's end)

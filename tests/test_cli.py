@@ -121,16 +121,21 @@ def test_report_uses_the_reporting_package(tmp_path, monkeypatch, capsys):
 
     calls = []
 
-    def fake(directory, *, out=None, plots=True, rename=None):
-        calls.append((directory, out, plots, rename))
+    def fake(directory, *, out=None, plots=True, rename=None, at=None, span_from=None,
+             reference="erm"):
+        calls.append((directory, out, plots, rename, at, span_from, reference))
         (tmp_path / "report.md").write_text("| table |\n")
         return {"markdown": str(tmp_path / "report.md")}
 
     monkeypatch.setattr(pdts.reporting, "write_report", fake)
     assert main(["report", str(tmp_path), "--no-plots"]) == 0
-    assert calls == [(str(tmp_path), None, False, None)] and "| table |" in capsys.readouterr().out
+    assert calls == [(str(tmp_path), None, False, None, None, None, "erm")]
+    assert "| table |" in capsys.readouterr().out
     assert main(["report", str(tmp_path), "--rename", "a__x=1", "a", "--rename", "b", "a"]) == 0
     assert calls[-1][3] == {"a__x=1": "a", "b": "a"}
+    assert main(["report", str(tmp_path), "--at", "200000", "--span-from", "100000",
+                 "--reference", "drm"]) == 0
+    assert calls[-1][4:] == (200000, 100000, "drm")
 
 
 def test_export_copies_finished_runs_and_names_the_unfinished(tmp_path, capsys):

@@ -205,7 +205,8 @@ def _write_report():
 
 def cmd_report(args: argparse.Namespace) -> int:
     rename = dict(args.rename) if args.rename else None
-    paths = _write_report()(args.dir, out=args.out, plots=not args.no_plots, rename=rename)
+    paths = _write_report()(args.dir, out=args.out, plots=not args.no_plots, rename=rename,
+                            at=args.at, span_from=args.span_from, reference=args.reference)
     print(Path(paths["markdown"]).read_text())
     for name, path in paths.items():
         if name != "markdown":
@@ -290,6 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--rename", nargs=2, action="append", metavar=("OLD", "NEW"),
                         default=None, help="report runs labelled OLD as NEW (repeatable; "
                         "merges runs of one configuration that ran under different labels)")
+    report.add_argument("--at", type=int, default=None, metavar="ITERATION",
+                        help="report every run at its first evaluation at or past ITERATION "
+                        "(env steps for RL), so that runs of different budgets compare")
+    report.add_argument("--span-from", type=int, default=None, metavar="ITERATION",
+                        help="also table the metrics averaged over the evaluations from "
+                        "ITERATION to the final one (RL returns swing between evaluations)")
+    report.add_argument("--reference", default="erm",
+                        help="label the paired-by-seed differences are taken against")
     report.set_defaults(func=cmd_report)
 
     export = sub.add_parser("export", formatter_class=_Formatter,

@@ -294,6 +294,48 @@ def binned_curve(series: list[list[tuple[float, float]]], bins: int = 20) -> Cur
     return Curve(0.5 * (edges[:-1] + edges[1:])[keep], np.array(means), np.array(errors))
 
 
+@dataclass(frozen=True)
+class Paired:
+    """`label - reference` on the seeds both ran, in the metric's units."""
+
+    seeds: tuple[int, ...]
+    mean: float  # mean over those seeds of the per-seed difference
+    se: float  # its standard error (NaN for one seed)
+    ahead: int  # seeds on which `label` is better, in the metric's direction
+
+
+def paired_differences(by_label: dict[str, list[Run]], value: Callable[[Run], float | None],
+                       higher_is_better: bool, reference: str = "erm") -> dict[str, Paired]:
+    """Per label, `value(run) - value(reference's run)` on each seed both labels ran.
+
+    Pairing by seed removes what two methods' runs of one seed share (the validation tasks,
+    the initial networks, the environment's noise streams), so the difference is measured with
+    less noise than the difference of two means. Labels sharing no seed with `reference`, and
+    runs for which `value` is None, are left out; so is `reference` itself.
+    """
+    if reference not in by_label:
+        return {}
+    base = {int(r.result["seed"]): value(r) for r in by_label[reference]
+            if isinstance(r.result.get("seed"), int)}
+    found: dict[str, Paired] = {}
+    for label, runs in by_label.items():
+        if label == reference:
+            continue
+        pairs = {}
+        for run in runs:
+            seed = run.result.get("seed")
+            mine = value(run) if isinstance(seed, int) else None
+            if mine is not None and base.get(seed) is not None:
+                pairs[seed] = mine - base[seed]
+        if pairs:
+            seeds = tuple(sorted(pairs))
+            diff = np.array([pairs[s] for s in seeds])
+            mean, se = mean_se(diff)
+            ahead = int((diff > 0).sum() if higher_is_better else (diff < 0).sum())
+            found[label] = Paired(seeds, mean, se, ahead)
+    return found
+
+
 def check_groups(groups: Groups) -> None:
     """Warn where one group's runs are not comparable point by point."""
     for bench, by_label in groups.items():

@@ -11,17 +11,30 @@ from typing import Any
 import numpy as np
 
 from pdts.reporting.aggregate import (
-    Cell, Groups, mean_se, metric_columns, run_series, steps_to_best, table,
+    Cell, Groups, headline, mean_se, metric_columns, paired_differences, run_series,
+    steps_to_best, table,
 )
+from pdts.reporting.cut import span_mean
 from pdts.reporting.load import Run
 from pdts.reporting.schema import record
 
 SOURCES = (("final", "final evaluation"), ("selected", "selected checkpoint"))
 
 
-def render(root: Path, groups: Groups, waiting: list[Path], **bootstrap: Any) -> str:
-    """The whole report; `bootstrap` holds `resamples`, `confidence` and `seed`."""
+def render(root: Path, groups: Groups, waiting: list[Path], *, reference: str = "erm",
+           span_from: int | None = None, cut_at: int | None = None, **bootstrap: Any) -> str:
+    """The whole report; `bootstrap` holds `resamples`, `confidence` and `seed`.
+
+    `reference` is the label the paired differences are taken against; `span_from` adds the
+    metrics averaged over the evaluations from that iteration to the final one; `cut_at` only
+    names, in the title, the budget point the runs were cut at (`cut.cut_at`).
+    """
     lines = [f"# Report: {root}", ""]
+    if cut_at is not None:
+        lines += [f"Every run as it stood at its first evaluation at or past iteration {cut_at} "
+                  "(`--at`): the final records, curves and paired differences are taken there; "
+                  "the out-of-distribution sweep, the per-task finals and the compute, measured "
+                  "at a run's end, are left out.", ""]
     for bench, by_label in groups.items():
         runs = [r for rs in by_label.values() for r in rs]
         metric = runs[0].meta.metric
@@ -35,6 +48,12 @@ def render(root: Path, groups: Groups, waiting: list[Path], **bootstrap: Any) ->
             lines += [heading, ""] + _means(cells, columns, by_label, metric.higher_is_better)
             if any(cell.n > 1 for row in cells.values() for cell in row.values()):
                 lines += _intervals(cells, columns, metric.higher_is_better, **bootstrap)
+        final_runs = [r for r in runs if record(r.result, "final")]
+        if final_runs:
+            columns = headline(metric_columns(final_runs, "final"))
+            lines += paired(by_label, columns, metric.higher_is_better, reference)
+            if span_from is not None:
+                lines += span(by_label, columns, metric.higher_is_better, reference, span_from)
         lines += steps(by_label, metric.split, metric.higher_is_better, runs[0].meta.budget_unit)
         lines += risk_model_pcc(by_label)
         lines += timing(by_label)
@@ -115,6 +134,75 @@ def _interval(bounds: tuple[float, float]) -> str:
 def _average(values: Any) -> str:
     present = [float(v) for v in values if isinstance(v, (int, float))]
     return f"{np.mean(present):.0f}" if present else ""
+
+
+def _final(column: str):
+    def value(run: Run) -> float | None:
+        v = (record(run.result, "final") or {}).get(column)
+        return float(v) if isinstance(v, (int, float)) else None
+    return value
+
+
+def _spanned(column: str, start: int):
+    return lambda run: span_mean(run, column, start)
+
+
+def _paired_cells(by_label: dict[str, list[Run]], columns: list[str], higher: bool,
+                  reference: str, value: Any) -> dict[str, list[str]]:
+    found = {c: paired_differences(by_label, value(c), higher, reference) for c in columns}
+    rows: dict[str, list[str]] = {}
+    for label in by_label:
+        if all(label in found[c] for c in columns):
+            rows[label] = [str(len(found[columns[0]][label].seeds))]
+            for c in columns:
+                d = found[c][label]
+                signed = f"{d.mean:+.3f}" + ("" if math.isnan(d.se) else f" ± {d.se:.3f}")
+                rows[label] += [signed, f"{d.ahead}/{len(d.seeds)}"]
+    return rows
+
+
+def paired(by_label: dict[str, list[Run]], columns: list[str], higher: bool,
+           reference: str) -> list[str]:
+    """Each label minus `reference` on the seeds both ran, at the final evaluation."""
+    rows = _paired_cells(by_label, columns, higher, reference, _final)
+    if not rows:
+        return []
+    header = ["method", "paired seeds"] + [x for c in columns
+                                           for x in (f"{_short(c)} - {reference}", "ahead")]
+    return [f"Paired by seed against {reference} (final evaluation): the method's value minus "
+            f"{reference}'s on each seed both ran, mean ± s.e. over those seeds; ahead: the "
+            f"seeds on which the method is better ({'higher' if higher else 'lower'} is "
+            "better).", "",
+            "| " + " | ".join(header) + " |", "|---" * len(header) + "|",
+            *(f"| {label} | " + " | ".join(cells) + " |" for label, cells in rows.items()), ""]
+
+
+def span(by_label: dict[str, list[Run]], columns: list[str], higher: bool, reference: str,
+         start: int) -> list[str]:
+    """Each run's mean of `columns` over its evaluations from `start` to its final one: per
+    label mean ± s.e. over seeds, and paired against `reference`."""
+    means: dict[str, list[str]] = {}
+    for label, runs in by_label.items():
+        cells = []
+        for c in columns:
+            values = [v for v in (span_mean(r, c, start) for r in runs) if v is not None]
+            cells.append(_plain(*mean_se(values)) if values else "")
+        if any(cells):
+            means[label] = cells
+    if not means:
+        return []
+    diffs = _paired_cells(by_label, columns, higher, reference,
+                          lambda c: _spanned(c, start))
+    header = ["method", *map(_short, columns)] + [
+        x for c in columns for x in (f"{_short(c)} - {reference}, paired", "ahead")]
+    lines = [f"Over the evaluations from iteration {start} to the final one (each run's mean "
+             "of the metric over them, then mean ± s.e. over seeds; paired as above):", "",
+             "| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    blank = ["", ""] * len(columns)
+    for label, cells in means.items():
+        extra = diffs[label][1:] if label in diffs else blank
+        lines.append(f"| {label} | " + " | ".join(cells + extra) + " |")
+    return lines + [""]
 
 
 def steps(by_label: dict[str, list[Run]], split: str, higher: bool, unit: str) -> list[str]:
