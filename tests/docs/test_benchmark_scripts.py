@@ -94,3 +94,35 @@ def test_lunar_physics_finds_the_unlandable_powers(tmp_path):
     assert low["thrust_to_weight"] < 1 < reference["thrust_to_weight"]
     assert low["full_throttle_dvy"] < 0 < reference["full_throttle_dvy"]
     assert low["heuristic_mean"] < 0 < 200 < reference["heuristic_mean"]
+
+
+def _script(name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_task_signal_predictors_leave_each_task_out():
+    import numpy as np
+
+    signal = _script("task_signal")
+    rng = np.random.default_rng(0)
+    u, y = rng.random((30, 2)), rng.normal(size=30)
+    x = np.column_stack([np.ones(30), u])
+    refit = [x[i] @ np.linalg.lstsq(np.delete(x, i, 0), np.delete(y, i), rcond=None)[0]
+             for i in range(30)]
+    np.testing.assert_allclose(signal.loo_linear(u, y), refit, atol=1e-10)
+    line = np.array([[0.0], [1.0], [2.0], [10.0]])
+    np.testing.assert_allclose(signal.loo_knn(line, np.array([1.0, 2.0, 3.0, 4.0]), 1),
+                               [2.0, 1.0, 2.0, 3.0])  # ties go to the lower index
+
+
+def test_task_signal_reads_a_committed_tree(capsys):
+    tree = ROOT.parent / "docs" / "results" / "runs" / "dr-lunar-landable-n1"
+    assert _script("task_signal").main([str(tree)]) == 0
+    out = capsys.readouterr().out
+    assert "| erm/seed0 | 300000 | 100 |" in out and "| pdts/seed0 | 300000 | 100 |" in out
+    assert _script("task_signal").main([str(tree), "--k", "0"]) == 2
