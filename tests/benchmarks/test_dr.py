@@ -192,6 +192,19 @@ def test_cli_subprocess_run_writes_the_documented_result(tmp_path):
     assert result["extra"]["env_steps_total"] == result["extra"]["env_steps_trained"]
     records = RunDir(tmp_path / "pdts" / "seed0").read_metrics()
     assert any("pearson" in r for r in records if r["kind"] == "train")
+    trains = [r for r in records if r["kind"] == "train"]
+    batches = [b for r in trains for b in r.get("batches", [])]
+    # the whole sequence the sampler saw, each batch once, in order, as the sampler counted it
+    assert [b["batch"] for b in batches] == list(range(len(batches)))
+    # completed batches only: the last one handed out may still be open at the end
+    done = sum(len(b["returns"]) for b in batches)
+    assert done == 4 * len(batches) > 0 and done <= min(trains[-1]["evaluations"],
+                                                        trains[-1]["episodes"])
+    low, high = get_benchmark("lunarlander").task_space(None).low, \
+        get_benchmark("lunarlander").task_space(None).high
+    for b in batches:
+        assert len(b["tasks"]) == len(b["returns"]) == len(b["lengths"]) == len(b["weights"])
+        assert all(low[0] <= t[0] <= high[0] for t in b["tasks"]) and min(b["lengths"]) > 0
 
 
 @pytest.mark.parametrize("method", ["erm", "drm", "gdrm", "mpts"])
@@ -252,6 +265,38 @@ def test_drm_run_killed_between_checkpoints_resumes_with_a_clean_stream(tmp_path
     evals = _iterations(run, "eval")
     assert evals[0] == 0 and len(set(evals)) == len(evals) and evals[-1] >= 600
     assert checkpoint_at in evals and result["final"]["iteration"] == evals[-1]
+    # batches completed before the checkpoint but after the last train record were kept in it,
+    # and those logged after it were dropped with their records: each batch once, in order
+    ids = [b["batch"] for r in records if r["kind"] == "train" for b in r.get("batches", [])]
+    assert ids == list(range(len(ids))) and len(ids) > 2
+    assert any(0.0 in b["weights"] for r in records for b in r.get("batches", []))  # DRM's mask
+
+
+def test_batches_finished_before_a_checkpoint_but_not_yet_logged_survive_a_kill(
+        tmp_path, monkeypatch):
+    # train records every 250 steps, checkpoints every 150: the checkpoint at 150 holds every
+    # batch finished so far, none of them logged; the kill comes before the next checkpoint
+    extra = ["ood_eval=false", "eval_every_steps=150", "log_every_steps=250",
+             "max_episode_steps=10", "batch_size=2"]
+    original_log = RunDir.log
+    seen = []
+
+    def crash_on_third_eval(self, record):
+        original_log(self, record)
+        seen.append(record)
+        if sum(r["kind"] == "eval" for r in seen) == 3:
+            raise KeyboardInterrupt("simulated kill")
+
+    monkeypatch.setattr(RunDir, "log", crash_on_third_eval)
+    with pytest.raises(KeyboardInterrupt):
+        cli_main(cli_args("erm", tmp_path, extra))
+    monkeypatch.setattr(RunDir, "log", original_log)
+    run = RunDir(tmp_path / "erm" / "seed0")
+    assert run.load_checkpoint()["iteration"] < 250  # before the first train record
+    assert cli_main(cli_args("erm", tmp_path, extra) + ["--resume"]) == 0
+    ids = [b["batch"] for r in run.read_metrics() if r["kind"] == "train"
+           for b in r.get("batches", [])]
+    assert ids[0] == 0 and ids == list(range(len(ids))) and len(ids) > 3
 
 
 def test_example_script_runs(tmp_path):

@@ -393,6 +393,7 @@ class DRExperiment:
         self._eval_pools: dict[str, list[Any]] = {}
         self.recent_returns: deque[float] = deque(maxlen=100)
         self.window_pearson: list[float] = []
+        self.window_batches: list[dict[str, Any]] = []
         self.resumes = 0
         self.ood: dict[str, Any] | None = None
         self.ood_s = 0.0
@@ -418,6 +419,7 @@ class DRExperiment:
                     "random": random.getstate()},
             "recent_returns": list(self.recent_returns),
             "window_pearson": list(self.window_pearson), "resumes": self.resumes,
+            "window_batches": list(self.window_batches),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -434,6 +436,7 @@ class DRExperiment:
         random.setstate(state["rng"]["random"])
         self.recent_returns.extend(state["recent_returns"])
         self.window_pearson = list(state["window_pearson"])
+        self.window_batches = list(state.get("window_batches", []))  # older checkpoints: none
         self.callback.init_callback(self.model)
 
     # ---------------------------------------------------------------- training
@@ -450,6 +453,13 @@ class DRExperiment:
                              reset_num_timesteps=False, log_interval=None)
 
     def _on_batch(self, batch: Any) -> None:
+        # every completed sampler batch goes into the next train record, so a run's metrics
+        # hold the whole (task, return) sequence its sampler saw: risk models can be compared on
+        # it offline (benchmarks/risk_replay.py) without re-running TD3
+        self.window_batches.append({
+            "batch": int(batch.batch), "tasks": batch.tasks.tolist(),
+            "returns": batch.returns.tolist(), "lengths": batch.lengths.tolist(),
+            "weights": batch.weights.tolist()})
         value = self.callback.sampler.stats.get("pearson")
         if value is not None and math.isfinite(value):
             self.window_pearson.append(float(value))
@@ -467,6 +477,9 @@ class DRExperiment:
         if self.window_pearson:
             record["pearson"] = float(np.mean(self.window_pearson))
         self.window_pearson = []
+        if self.window_batches:
+            record["batches"] = self.window_batches
+        self.window_batches = []
         return record
 
     def _counters(self) -> dict[str, int]:
