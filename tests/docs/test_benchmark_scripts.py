@@ -126,3 +126,33 @@ def test_task_signal_reads_a_committed_tree(capsys):
     out = capsys.readouterr().out
     assert "| erm/seed0 | 300000 | 100 |" in out and "| pdts/seed0 | 300000 | 100 |" in out
     assert _script("task_signal").main([str(tree), "--k", "0"]) == 2
+
+
+def test_risk_replay_feeds_a_run_s_recorded_batches_to_fresh_samplers(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    import numpy as np
+
+    from pdts.cli import main as cli_main
+    from pdts.reporting import load_runs
+
+    tiny = ["total_steps=600", "eval_every_steps=600", "log_every_steps=150", "n_envs=3",
+            "td3.learning_starts=100", "td3.net_arch=[8,8]", "td3.batch_size=16",
+            "validation_tasks=2", "eval_episodes=1", "eval_parallel=2", "max_episode_steps=10",
+            "batch_size=4", "ood_eval=false"]
+    args = ["run", "lunarlander", "--method", "erm", "--out", str(tmp_path), "--quiet"]
+    assert cli_main(args + [x for item in tiny for x in ("--set", item)]) == 0
+    replay = _script("risk_replay")
+    seq = replay.sequence(load_runs(tmp_path)[0])
+    assert len(seq) > 3 and all(len(t) == len(r) == 4 for t, r in seq)
+    cut = replay.rebatch(seq, 6)
+    np.testing.assert_array_equal(np.concatenate([r for _, r in cut]),
+                                  np.concatenate([r for _, r in seq]))
+    assert [len(r) for _, r in cut[:-1]] == [6] * (len(cut) - 1)
+    capsys.readouterr()
+    assert replay.main([str(tmp_path), "--rebatch", "8",
+                        "--variant", 'rf=pdts:{"risk_model": "random_features"}']) == 0
+    out = capsys.readouterr().out
+    assert f"| erm/seed0 | rf | {len(replay.rebatch(seq, 8))} | " in out
+    assert replay.main([str(tmp_path), "--rebatch", "1"]) == 2
+    (tmp_path / "empty").mkdir()
+    assert replay.main([str(tmp_path / "empty")]) == 2  # no DR run there

@@ -1,0 +1,131 @@
+"""Risk models compared offline on the (task, risk) sequences that DR runs recorded.
+
+Every DR run logs each completed sampler batch (tasks, episode returns) in its train records.
+This feeds a run's sequence, in order, to fresh samplers (`--variant LABEL=METHOD[:JSON]`,
+default: PDTS under the benchmark's `paper-methods` and `default` presets) through
+`sampler.update`, and prints, per run and variant, the Pearson correlation of each batch's
+predicted and realised risk before the model trains on it (the diagnostic the runs log), as the
+mean over all batches and over the second half, and the time per update. `--rebatch N` cuts the
+sequence into batches of N tasks first: what a smaller sampler batch would have given the model
+to learn from (the tasks themselves would have differed; this measures prediction only).
+
+    python benchmarks/risk_replay.py runs/dr-lunar-landable-n1                 # seconds
+    python benchmarks/risk_replay.py runs/dr-lunar-landable-n1 --rebatch 10 \\
+        --variant 'gp=pdts:{"risk_model": "gp"}'
+
+Replaying ERM's uniform sequence measures how well a model predicts risk on tasks it did not
+choose; a model-based run's sequence is shaped by its own picks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pdts.benchmarks.registry import get_benchmark
+from pdts.reporting import load_runs
+from pdts.samplers import make_sampler
+
+
+def sequence(run: Any) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The run's completed batches in order, as (tasks, risks = -returns)."""
+    batches = [b for r in run.metrics if r.get("kind") == "train" for b in r.get("batches", [])]
+    return [(np.asarray(b["tasks"], dtype=float), -np.asarray(b["returns"], dtype=float))
+            for b in sorted(batches, key=lambda b: b["batch"])]
+
+
+def rebatch(seq: list[tuple[np.ndarray, np.ndarray]], size: int
+            ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The same tasks in the same order, cut into batches of `size` (a shorter last one)."""
+    if not seq:
+        return []
+    tasks = np.concatenate([t for t, _ in seq])
+    risks = np.concatenate([r for _, r in seq])
+    return [(tasks[i:i + size], risks[i:i + size]) for i in range(0, len(risks), size)]
+
+
+def replay(method: str, settings: dict[str, Any], space: Any,
+           seq: list[tuple[np.ndarray, np.ndarray]], seed: int = 0) -> dict[str, float]:
+    """Feed `seq` to a fresh sampler; the Pearson values it logged and the time per update."""
+    sampler = make_sampler(method, space, batch_size=max(len(r) for _, r in seq), seed=seed,
+                           **settings)
+    values, start = [], time.perf_counter()
+    for tasks, risks in seq:
+        sampler.stats.pop("pearson", None)
+        sampler.update(tasks, risks)
+        value = sampler.stats.get("pearson")
+        if value is not None and np.isfinite(value):
+            values.append(float(value))
+    elapsed = time.perf_counter() - start
+    half = values[len(values) // 2:]
+    return {"updates": len(seq), "scored": len(values),
+            "pearson": float(np.mean(values)) if values else float("nan"),
+            "pearson_late": float(np.mean(half)) if half else float("nan"),
+            "ms_per_update": 1e3 * elapsed / len(seq)}
+
+
+def parse_variant(text: str) -> tuple[str, str, dict[str, Any]]:
+    label, sep, rest = text.partition("=")
+    method, _, raw = rest.partition(":")
+    if not sep or not label or not method:
+        raise SystemExit(f"risk_replay: error: --variant must be LABEL=METHOD[:JSON]; got "
+                         f"{text!r}")
+    try:
+        settings = json.loads(raw) if raw else {}
+    except json.JSONDecodeError as exc:
+        raise SystemExit(f"risk_replay: error: --variant {label}'s settings must be JSON; "
+                         f"got {raw!r} ({exc.msg})") from exc
+    if not isinstance(settings, dict):
+        raise SystemExit(f"risk_replay: error: --variant {label}'s settings must be a JSON "
+                         f"object; got {raw!r}")
+    return label, method, settings
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("tree", help="directory of DR runs (finished ones are read)")
+    parser.add_argument("--variant", action="append", default=[],
+                        help="LABEL=METHOD[:JSON] sampler settings (repeatable)")
+    parser.add_argument("--rebatch", type=int, default=None, metavar="N",
+                        help="cut each sequence into batches of N tasks")
+    parser.add_argument("--seed", type=int, default=0, help="seeds every replayed sampler")
+    args = parser.parse_args(argv)
+    if args.rebatch is not None and args.rebatch < 2:
+        print(f"--rebatch must be >= 2 (a correlation needs two tasks); got {args.rebatch}",
+              file=sys.stderr)
+        return 2
+    variants = [parse_variant(v) for v in args.variant]
+    runs = [(r, sequence(r)) for r in load_runs(args.tree)]
+    runs = [(r, s) for r, s in runs if s]
+    if not runs:
+        print(f"no finished run under {args.tree} logged its sampler batches (DR runs do since "
+              "2026-12-21)", file=sys.stderr)
+        return 2
+    print("| run | variant | updates | tasks per update | Pearson, mean | Pearson, 2nd half | "
+          "ms per update |")
+    print("|---|---|---|---|---|---|---|")
+    for run, seq in runs:
+        bench = get_benchmark(run.result["benchmark"])
+        space = bench.task_space(bench.config_class.from_dict(run.config))
+        chosen = variants or [
+            (f"pdts {preset}", "pdts", bench.resolve("pdts", 0, preset=preset)["sampler"])
+            for preset in ("paper-methods", "default")]
+        if args.rebatch:
+            seq = rebatch(seq, args.rebatch)
+        size = f"{np.mean([len(r) for _, r in seq]):.0f}"
+        name = Path(run.path).relative_to(args.tree)
+        for label, method, settings in chosen:
+            out = replay(method, settings, space, seq, args.seed)
+            print(f"| {name} | {label} | {out['updates']} | {size} | {out['pearson']:.2f} | "
+                  f"{out['pearson_late']:.2f} | {out['ms_per_update']:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
