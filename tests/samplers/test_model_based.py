@@ -4,16 +4,25 @@ import numpy as np
 import pytest
 
 import pdts
-from pdts.samplers.model_based import DEFAULT_GAMMA
+from pdts.samplers.model_based import DEFAULT_GAMMA, FINITE_POOL_GAMMA
 
 
 @pytest.mark.parametrize("name", ["pdts", "mpts+d"])
-def test_diversity_defaults_are_rank_scores_min_distance_and_gamma_half(name):
+def test_diversity_defaults_are_rank_scores_min_distance_and_gamma_half_on_boxes(name):
     space = pdts.Box([0.0, 0.0], [1.0, 1.0])
     selector = pdts.make_sampler(name, space, batch_size=4, seed=0).selector
     assert (selector.score_transform, selector.gamma, selector.objective) == ("rank", 0.5, "min")
-    ids = pdts.IndexedSpace(50, features=np.random.default_rng(0).random((50, 3)))
-    assert pdts.make_sampler(name, ids, batch_size=4, seed=0).selector.gamma == DEFAULT_GAMMA
+    assert DEFAULT_GAMMA == 0.5
+
+
+@pytest.mark.parametrize("name", ["pdts", "mpts+d"])
+def test_finite_pools_with_features_default_to_a_quarter(name):
+    features = np.random.default_rng(0).random((50, 3))
+    for space in (pdts.IndexedSpace(50, features=features), pdts.FiniteSpace(features)):
+        sampler = pdts.make_sampler(name, space, batch_size=4, seed=0)
+        assert sampler.selector.gamma == FINITE_POOL_GAMMA == 0.25
+        assert pdts.make_sampler(name, space, batch_size=4, seed=0,
+                                 gamma=0.5).selector.gamma == 0.5
 
 
 @pytest.mark.parametrize("name", ["pdts", "mpts+d"])

@@ -193,6 +193,13 @@ class MPTS(ModelBasedSampler):
 # well there but gave up a third of the gain on the landscape suite (docs/results/sinusoid.md,
 # docs/results/landscapes.md)
 DEFAULT_GAMMA = 0.5
+# finite pools (rows or ids with features) default to half that: their default risk model is
+# per-item, whose posteriors do not follow the feature geometry the distance term spreads over;
+# on the landscape suite's pool family 0.25 beat 0.5 at 50, 200 and 1000 updates (-20.5 / -30.3
+# / -25.5 % against ERM, against -11.8 / -25.0 / -21.4 %), and on the simulated prompt pool it
+# changed nothing beyond noise (docs/results/landscapes.md). Boxes keep 0.5: the sinusoid rules
+# out 0.25 there.
+FINITE_POOL_GAMMA = 0.25
 DEFAULT_OBJECTIVE = "min"
 
 
@@ -209,6 +216,13 @@ def default_gamma(space: TaskSpace, gamma: float | None, default: float = DEFAUL
     return 0.0 if is_featureless(space) else default
 
 
+def diversity_gamma(space: TaskSpace, gamma: float | None) -> float:
+    """PDTS's (and MPTS+D's) gamma: `gamma`, or 0 for ids without features, `FINITE_POOL_GAMMA`
+    for other finite pools, `DEFAULT_GAMMA` for boxes."""
+    pool = isinstance(space, (FiniteSpace, IndexedSpace))
+    return default_gamma(space, gamma, FINITE_POOL_GAMMA if pool else DEFAULT_GAMMA)
+
+
 class PDTS(ModelBasedSampler):
     """Posterior and Diversity Synergized Task Sampling: one joint posterior draw scores a pool of
     `pool_ratio * B` candidates; the batch is the diversity-regularised greedy subset.
@@ -219,7 +233,8 @@ class PDTS(ModelBasedSampler):
     gamma = 0.5, so the balance between "hard" and "diverse" is the same for every risk model and
     label scale (docs/results/sinusoid.md, landscapes.md). The nearest-pick distance spreads a
     batch over the hard region instead of pinning it to its extremes, as the sum of distances
-    does. Ids without features get gamma = 0: they have no geometry. The authors' own
+    does. Finite pools with features get gamma = 0.25 (`diversity_gamma`), ids without features
+    gamma = 0: they have no geometry. The authors' own
     selections are `objective="sum", score_transform="none", gamma=1` with raw distances
     (sinusoid) and `objective="min", score_transform="none"` (DR).
     """
@@ -233,7 +248,7 @@ class PDTS(ModelBasedSampler):
                  pool_ratio: float = 64.0, **options: Any) -> None:
         super().__init__(space, batch_size, seed=seed, pool_ratio=pool_ratio,
                          acquisition=PosteriorSampling(),
-                         selector=Diverse(default_gamma(space, gamma), objective=objective,
+                         selector=Diverse(diversity_gamma(space, gamma), objective=objective,
                                           coords=distance_coords, score_scale=score_scale,
                                           top_fraction=top_fraction,
                                           score_transform=score_transform),
@@ -264,7 +279,7 @@ class MPTSPlusD(ModelBasedSampler):
                  pool_ratio: float = 64.0, **options: Any) -> None:
         super().__init__(space, batch_size, seed=seed, pool_ratio=pool_ratio,
                          acquisition=UpperConfidenceBound(gamma0, gamma1, num_samples),
-                         selector=Diverse(default_gamma(space, gamma), objective=objective,
+                         selector=Diverse(diversity_gamma(space, gamma), objective=objective,
                                           coords=distance_coords, score_scale=score_scale,
                                           top_fraction=top_fraction,
                                           score_transform=score_transform),
