@@ -12,6 +12,7 @@ to learn from (the tasks themselves would have differed; this measures predictio
     python benchmarks/risk_replay.py runs/dr-lunar-landable-n1                 # seconds
     python benchmarks/risk_replay.py runs/dr-lunar-landable-n1 --rebatch 10 \\
         --variant 'gp=pdts:{"risk_model": "gp"}'
+    python benchmarks/risk_replay.py runs/dr-lunar-landable-n1 --unfinished   # runs in progress too
 
 Replaying ERM's uniform sequence measures how well a model predicts risk on tasks it did not
 choose; a model-based run's sequence is shaped by its own picks.
@@ -29,13 +30,20 @@ from typing import Any
 import numpy as np
 
 from pdts.benchmarks.registry import get_benchmark
-from pdts.reporting import load_runs
+from pdts.runs import RunDir, finished_runs, unfinished_runs
 from pdts.samplers import make_sampler
 
 
-def sequence(run: Any) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The run's completed batches in order, as (tasks, risks = -returns)."""
-    batches = [b for r in run.metrics if r.get("kind") == "train" for b in r.get("batches", [])]
+def recorded_runs(tree: str, unfinished: bool) -> list[tuple[Path, dict[str, Any], list[Any]]]:
+    """(run directory, config, metrics records) of the runs below `tree`."""
+    paths = finished_runs(tree) + (unfinished_runs(tree) if unfinished else [])
+    return [(path, RunDir(path).read_config(), RunDir(path).read_metrics())
+            for path in sorted(paths)]
+
+
+def sequence(metrics: list[dict[str, Any]]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A run's completed batches in order, as (tasks, risks = -returns)."""
+    batches = [b for r in metrics if r.get("kind") == "train" for b in r.get("batches", [])]
     return [(np.asarray(b["tasks"], dtype=float), -np.asarray(b["returns"], dtype=float))
             for b in sorted(batches, key=lambda b: b["batch"])]
 
@@ -95,31 +103,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rebatch", type=int, default=None, metavar="N",
                         help="cut each sequence into batches of N tasks")
     parser.add_argument("--seed", type=int, default=0, help="seeds every replayed sampler")
+    parser.add_argument("--unfinished", action="store_true",
+                        help="also replay runs still in progress (what they logged so far)")
     args = parser.parse_args(argv)
     if args.rebatch is not None and args.rebatch < 2:
         print(f"--rebatch must be >= 2 (a correlation needs two tasks); got {args.rebatch}",
               file=sys.stderr)
         return 2
     variants = [parse_variant(v) for v in args.variant]
-    runs = [(r, sequence(r)) for r in load_runs(args.tree)]
-    runs = [(r, s) for r, s in runs if s]
+    runs = [(path, config, sequence(metrics))
+            for path, config, metrics in recorded_runs(args.tree, args.unfinished)]
+    runs = [(path, config, seq) for path, config, seq in runs if seq]
     if not runs:
-        print(f"no finished run under {args.tree} logged its sampler batches (DR runs do since "
-              "2026-12-21)", file=sys.stderr)
+        print(f"no run under {args.tree} logged its sampler batches (DR runs do since "
+              "2026-12-21; --unfinished includes runs in progress)", file=sys.stderr)
         return 2
     print("| run | variant | updates | tasks per update | Pearson, mean | Pearson, 2nd half | "
           "ms per update |")
     print("|---|---|---|---|---|---|---|")
-    for run, seq in runs:
-        bench = get_benchmark(run.result["benchmark"])
-        space = bench.task_space(bench.config_class.from_dict(run.config))
+    for path, config, seq in runs:
+        bench = get_benchmark(config["benchmark"])
+        space = bench.task_space(bench.config_class.from_dict(config))
         chosen = variants or [
             (f"pdts {preset}", "pdts", bench.resolve("pdts", 0, preset=preset)["sampler"])
             for preset in ("paper-methods", "default")]
         if args.rebatch:
             seq = rebatch(seq, args.rebatch)
         size = f"{np.mean([len(r) for _, r in seq]):.0f}"
-        name = Path(run.path).relative_to(args.tree)
+        name = path.relative_to(args.tree)
         for label, method, settings in chosen:
             out = replay(method, settings, space, seq, args.seed)
             print(f"| {name} | {label} | {out['updates']} | {size} | {out['pearson']:.2f} | "

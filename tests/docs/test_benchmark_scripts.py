@@ -142,7 +142,7 @@ def test_risk_replay_feeds_a_run_s_recorded_batches_to_fresh_samplers(tmp_path, 
     args = ["run", "lunarlander", "--method", "erm", "--out", str(tmp_path), "--quiet"]
     assert cli_main(args + [x for item in tiny for x in ("--set", item)]) == 0
     replay = _script("risk_replay")
-    seq = replay.sequence(load_runs(tmp_path)[0])
+    seq = replay.sequence(load_runs(tmp_path)[0].metrics)
     assert len(seq) > 3 and all(len(t) == len(r) == 4 for t, r in seq)
     cut = replay.rebatch(seq, 6)
     np.testing.assert_array_equal(np.concatenate([r for _, r in cut]),
@@ -156,3 +156,6 @@ def test_risk_replay_feeds_a_run_s_recorded_batches_to_fresh_samplers(tmp_path, 
     assert replay.main([str(tmp_path), "--rebatch", "1"]) == 2
     (tmp_path / "empty").mkdir()
     assert replay.main([str(tmp_path / "empty")]) == 2  # no DR run there
+    (tmp_path / "erm" / "seed0" / "result.json").unlink()  # as if still running
+    assert replay.main([str(tmp_path)]) == 2
+    assert replay.main([str(tmp_path), "--unfinished", "--rebatch", "8"]) == 0
