@@ -30,8 +30,10 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
+from pdts.errors import InputDataError  # noqa: E402
 from pdts.landscapes import available_families, get_family, run_landscape  # noqa: E402
 from pdts.landscapes.aggregate import aggregate, family_table, summary_lines  # noqa: E402
+from pdts.samplers import parse_variant  # noqa: E402
 
 DEFAULT_METHODS = ["erm", "drm", "gdrm", "mpts", "pdts"]
 FULL = {"budgets": [50, 200, 1000], "seeds": [0, 1, 2, 3, 4]}
@@ -46,11 +48,10 @@ def parse_variants(args: argparse.Namespace) -> list[tuple[str, str, dict[str, A
     """(label, method, settings) for every method to run."""
     variants = [(m, m, {}) for m in args.methods]
     for text in args.variant:
-        label, sep, rest = text.partition("=")
-        method, _, raw = rest.partition(":")
-        if not sep or not label or not method:
-            raise SystemExit(f"landscapes: error: --variant must be LABEL=METHOD[:JSON]; got {text!r}")
-        variants.append((label, method, _json_settings(raw or "{}", "--variant")))
+        try:
+            variants.append(parse_variant(text))
+        except InputDataError as exc:
+            raise SystemExit(f"landscapes: error: --variant: {exc}") from exc
     if args.method:
         settings = _json_settings(args.settings or "{}", "--settings")
         label = args.label or (args.method + (_settings_key(settings) if settings else ""))

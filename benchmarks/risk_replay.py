@@ -21,7 +21,6 @@ choose; a model-based run's sequence is shaped by its own picks.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -31,7 +30,8 @@ import numpy as np
 
 from pdts.benchmarks.registry import get_benchmark
 from pdts.runs import RunDir, finished_runs, unfinished_runs
-from pdts.samplers import make_sampler
+from pdts.errors import InputDataError
+from pdts.samplers import make_sampler, parse_variant
 
 
 def recorded_runs(tree: str, unfinished: bool) -> list[tuple[Path, dict[str, Any], list[Any]]]:
@@ -78,23 +78,6 @@ def replay(method: str, settings: dict[str, Any], space: Any,
             "ms_per_update": 1e3 * elapsed / len(seq)}
 
 
-def parse_variant(text: str) -> tuple[str, str, dict[str, Any]]:
-    label, sep, rest = text.partition("=")
-    method, _, raw = rest.partition(":")
-    if not sep or not label or not method:
-        raise SystemExit(f"risk_replay: error: --variant must be LABEL=METHOD[:JSON]; got "
-                         f"{text!r}")
-    try:
-        settings = json.loads(raw) if raw else {}
-    except json.JSONDecodeError as exc:
-        raise SystemExit(f"risk_replay: error: --variant {label}'s settings must be JSON; "
-                         f"got {raw!r} ({exc.msg})") from exc
-    if not isinstance(settings, dict):
-        raise SystemExit(f"risk_replay: error: --variant {label}'s settings must be a JSON "
-                         f"object; got {raw!r}")
-    return label, method, settings
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("tree", help="directory of DR runs (finished ones are read)")
@@ -110,7 +93,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"--rebatch must be >= 2 (a correlation needs two tasks); got {args.rebatch}",
               file=sys.stderr)
         return 2
-    variants = [parse_variant(v) for v in args.variant]
+    try:
+        variants = [parse_variant(v) for v in args.variant]
+    except InputDataError as exc:
+        raise SystemExit(f"risk_replay: error: --variant: {exc}") from exc
     runs = [(path, config, sequence(metrics))
             for path, config, metrics in recorded_runs(args.tree, args.unfinished)]
     runs = [(path, config, seq) for path, config, seq in runs if seq]

@@ -238,21 +238,27 @@ def test_interrupted_run_resumes_to_the_same_budget(tmp_path, crash_after_first_
     assert _iterations(cut, "train") == _iterations(full, "train")
 
 
-def test_drm_run_killed_between_checkpoints_resumes_with_a_clean_stream(tmp_path, monkeypatch):
-    extra = ["ood_eval=false", "eval_every_steps=150", "log_every_steps=60"]
+def _run_killed_at_third_eval(monkeypatch, args: list[str]) -> None:
+    """Run `pdts` with `args`, killed right after its third evaluation record is written (the
+    records before it, train records after the last checkpoint included, are on disk)."""
     original_log = RunDir.log
     seen = []
 
     def crash_on_third_eval(self, record):
-        original_log(self, record)  # train records after the checkpoint are on disk
+        original_log(self, record)
         seen.append(record)
         if sum(r["kind"] == "eval" for r in seen) == 3:
             raise KeyboardInterrupt("simulated kill")
 
     monkeypatch.setattr(RunDir, "log", crash_on_third_eval)
     with pytest.raises(KeyboardInterrupt):
-        cli_main(cli_args("drm", tmp_path, extra))
+        cli_main(args)
     monkeypatch.setattr(RunDir, "log", original_log)
+
+
+def test_drm_run_killed_between_checkpoints_resumes_with_a_clean_stream(tmp_path, monkeypatch):
+    extra = ["ood_eval=false", "eval_every_steps=150", "log_every_steps=60"]
+    _run_killed_at_third_eval(monkeypatch, cli_args("drm", tmp_path, extra))
     run = RunDir(tmp_path / "drm" / "seed0")
     checkpoint_at = run.load_checkpoint()["iteration"]
     assert 0 < checkpoint_at < max(r["iteration"] for r in run.read_metrics())
@@ -278,19 +284,7 @@ def test_batches_finished_before_a_checkpoint_but_not_yet_logged_survive_a_kill(
     # batch finished so far, none of them logged; the kill comes before the next checkpoint
     extra = ["ood_eval=false", "eval_every_steps=150", "log_every_steps=250",
              "max_episode_steps=10", "batch_size=2"]
-    original_log = RunDir.log
-    seen = []
-
-    def crash_on_third_eval(self, record):
-        original_log(self, record)
-        seen.append(record)
-        if sum(r["kind"] == "eval" for r in seen) == 3:
-            raise KeyboardInterrupt("simulated kill")
-
-    monkeypatch.setattr(RunDir, "log", crash_on_third_eval)
-    with pytest.raises(KeyboardInterrupt):
-        cli_main(cli_args("erm", tmp_path, extra))
-    monkeypatch.setattr(RunDir, "log", original_log)
+    _run_killed_at_third_eval(monkeypatch, cli_args("erm", tmp_path, extra))
     run = RunDir(tmp_path / "erm" / "seed0")
     assert run.load_checkpoint()["iteration"] < 250  # before the first train record
     assert cli_main(cli_args("erm", tmp_path, extra) + ["--resume"]) == 0

@@ -165,3 +165,15 @@ def test_samplers_run_on_an_indexed_space_with_features(name):
 @pytest.mark.parametrize("name", pdts.available_samplers())
 def test_every_sampler_conforms_on_an_indexed_space(name):
     check_sampler(lambda seed: _make(name, INDEXED, seed=seed, batch_size=8))
+
+
+def test_parse_variant_reads_label_method_and_json_settings():
+    from pdts.samplers import parse_variant
+
+    assert parse_variant('g2=pdts:{"gamma": 2}') == ("g2", "pdts", {"gamma": 2})
+    assert parse_variant("plain=erm") == ("plain", "erm", {})
+    for bad, message in (("pdts", "LABEL=METHOD"), ("=pdts", "LABEL=METHOD"),
+                         ("x=", "LABEL=METHOD"), ("x=pdts:[1]", "JSON object"),
+                         ("x=pdts:{bad", "JSON object")):
+        with pytest.raises(pdts.InputDataError, match=message):
+            parse_variant(bad)

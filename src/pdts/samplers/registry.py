@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import inspect
+import json
 from dataclasses import dataclass
 from typing import Any
 
-from pdts.errors import UnknownNameError
+from pdts.errors import InputDataError, UnknownNameError
 from pdts.risk_models import RiskLearnerConfig
 from pdts.samplers.base import TaskSampler
 from pdts.samplers.baselines import DRM, ERM, GDRM, StratifiedERM
@@ -101,6 +102,27 @@ def make_sampler(
             f"settings for sampler {name!r} must be among {sorted(known)}; got unknown {unknown}"
         )
     return cls(space, batch_size, seed=seed, **settings)
+
+
+def parse_variant(text: str) -> tuple[str, str, dict[str, Any]]:
+    """`"LABEL=METHOD[:JSON]"` (a named sampler configuration, as benchmark scripts take it on
+    the command line) -> `(label, method, settings)`; the settings are not checked here.
+
+    Raises:
+        InputDataError: when the text is not of that form or the settings are not a JSON object.
+    """
+    label, sep, rest = text.partition("=")
+    method, _, raw = rest.partition(":")
+    if not sep or not label or not method:
+        raise InputDataError(f"a variant must be LABEL=METHOD[:JSON]; got {text!r}")
+    try:
+        settings = json.loads(raw) if raw else {}
+    except json.JSONDecodeError as exc:
+        raise InputDataError(f"variant {label!r}'s settings must be a JSON object; got {raw!r} "
+                             f"({exc.msg})") from exc
+    if not isinstance(settings, dict):
+        raise InputDataError(f"variant {label!r}'s settings must be a JSON object; got {raw!r}")
+    return label, method, settings
 
 
 def _lookup(name: str) -> type[TaskSampler]:
