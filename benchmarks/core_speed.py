@@ -1,7 +1,9 @@
 """Speed of the core on this machine: selection, risk-model updates, scoring, whole runs.
 
 Run: python benchmarks/core_speed.py [--quick] [--sinusoid-iterations N] [--pool-only]
-[--sinusoid-parts] (prints a markdown table; one torch thread). `--pool-only` times just the
+[--sinusoid-parts] [--ratio-only [--pdts-set KEY=VALUE ...]] (prints a markdown table; one
+torch thread). `--ratio-only` runs just the side-by-side sinusoid row, with `--pdts-set`s for
+the PDTS side. `--pool-only` times just the
 10^6-pool rows, split into scoring and selection: run it under `PYTHONPATH=<another
 checkout>/src` too, interleaved, to compare two versions of the library side by side.
 `--sinusoid-parts` times the default PDTS sampler's parts on the sinusoid's task space (B = 16,
@@ -50,6 +52,11 @@ def main() -> None:
     parser.add_argument("--pool-only", action="store_true",
                         help="only the default PDTS rows on a 10^6 pool, scoring and selection "
                              "apart")
+    parser.add_argument("--ratio-only", action="store_true",
+                        help="only the side-by-side sinusoid ERM / PDTS row")
+    parser.add_argument("--pdts-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="a `--set` for the PDTS side of the sinusoid ratio (repeatable), "
+                             "e.g. pool_ratio=16: what a non-default setting would cost")
     parser.add_argument("--sinusoid-parts", action="store_true",
                         help="only the default PDTS sampler's parts on the sinusoid's space")
     args = parser.parse_args()
@@ -58,6 +65,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     reps = 3 if args.quick else 20
     rows = []
+    if args.ratio_only:
+        print_rows([sinusoid_ratio(args.sinusoid_iterations, args.repeats, args.pdts_set)])
+        return
     if args.pool_only or args.sinusoid_parts:
         rows += pool_rows(rng, split=True) if args.pool_only else sinusoid_parts(rng)
         print_rows(rows)
@@ -101,7 +111,7 @@ def main() -> None:
 
     rows += pool_rows(rng)
     if args.sinusoid_iterations:
-        rows.append(sinusoid_ratio(args.sinusoid_iterations, args.repeats))
+        rows.append(sinusoid_ratio(args.sinusoid_iterations, args.repeats, args.pdts_set))
     print_rows(rows)
 
 
@@ -208,23 +218,27 @@ def print_rows(rows: list[tuple]) -> None:
         print(f"| {label} | {t * 1e3:.3f} ms | {verdict} | {note} |")
 
 
-def sinusoid_ratio(iterations: int, repeats: int) -> tuple[str, float, str, str]:
-    """Whole default-preset sinusoid runs of ERM and PDTS, interleaved; ratio of best totals."""
+def sinusoid_ratio(iterations: int, repeats: int, pdts_sets: list[str] = ()
+                   ) -> tuple[str, float, str, str]:
+    """Whole default-preset sinusoid runs of ERM and PDTS (with `pdts_sets` as `--set`s),
+    interleaved; ratio of best totals."""
     best: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeats):
             for method in ("erm", "pdts"):
                 run_dir = Path(tmp) / f"{method}{r}"
+                extra = [a for kv in pdts_sets for a in ("--set", kv)] if method == "pdts" else []
                 subprocess.run([sys.executable, "-m", "pdts", "run", "sinusoid", "--method",
                                 method, "--seed", "0", "--run-dir", str(run_dir), "--quiet",
-                                "--set", f"iterations={iterations}"], check=True,
+                                "--set", f"iterations={iterations}", *extra], check=True,
                                stdout=subprocess.DEVNULL)
                 timing = json.loads((run_dir / "result.json").read_text())["timing"]
                 total = timing["train_s"] + timing["eval_s"] + timing.get("checkpoint_s", 0.0)
                 best[method] = min(best.get(method, float("inf")), total)
     ratio = best["pdts"] / best["erm"]
     verdict = "<= x1.25 " + ("(met)" if ratio <= 1.25 else "(MISSED)")
-    return (f"sinusoid run, {iterations} iterations: PDTS / ERM total time", ratio, verdict,
+    label = f"PDTS ({', '.join(pdts_sets)})" if pdts_sets else "PDTS"
+    return (f"sinusoid run, {iterations} iterations: {label} / ERM total time", ratio, verdict,
             f"ERM {best['erm']:.1f} s, PDTS {best['pdts']:.1f} s")
 
 
