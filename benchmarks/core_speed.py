@@ -22,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -60,6 +61,9 @@ def main() -> None:
     parser.add_argument("--sinusoid-parts", action="store_true",
                         help="only the default PDTS sampler's parts on the sinusoid's space")
     args = parser.parse_args()
+    for kv in args.pdts_set:
+        if "=" not in kv or not kv.partition("=")[0]:
+            parser.error(f"--pdts-set must be KEY=VALUE; got {kv!r}")
     torch.set_num_threads(1)
     threadpool_limits(1)  # one BLAS thread too, as every pdts run uses (see pdts.grid.execute)
     rng = np.random.default_rng(0)
@@ -218,7 +222,7 @@ def print_rows(rows: list[tuple]) -> None:
         print(f"| {label} | {t * 1e3:.3f} ms | {verdict} | {note} |")
 
 
-def sinusoid_ratio(iterations: int, repeats: int, pdts_sets: list[str] = ()
+def sinusoid_ratio(iterations: int, repeats: int, pdts_sets: Sequence[str] = ()
                    ) -> tuple[str, float, str, str]:
     """Whole default-preset sinusoid runs of ERM and PDTS (with `pdts_sets` as `--set`s),
     interleaved; ratio of best totals."""

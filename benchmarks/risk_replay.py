@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 
 from pdts.benchmarks.registry import get_benchmark
-from pdts.runs import RunDir, finished_runs, unfinished_runs
 from pdts.errors import InputDataError
+from pdts.runs import RunDir, finished_runs, unfinished_runs
 from pdts.samplers import make_sampler, parse_variant
 
 

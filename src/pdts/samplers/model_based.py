@@ -208,6 +208,11 @@ def is_featureless(space: TaskSpace) -> bool:
     return isinstance(space, IndexedSpace) and not space.has_features
 
 
+def is_finite_pool(space: TaskSpace) -> bool:
+    """Rows or ids (with or without features): every candidate can be enumerated."""
+    return isinstance(space, (FiniteSpace, IndexedSpace))
+
+
 def default_gamma(space: TaskSpace, gamma: float | None, default: float = DEFAULT_GAMMA
                   ) -> float:
     """`gamma`, or `default`, except 0 for a featureless space (`is_featureless`)."""
@@ -219,8 +224,8 @@ def default_gamma(space: TaskSpace, gamma: float | None, default: float = DEFAUL
 def diversity_gamma(space: TaskSpace, gamma: float | None) -> float:
     """PDTS's (and MPTS+D's) gamma: `gamma`, or 0 for ids without features, `FINITE_POOL_GAMMA`
     for other finite pools, `DEFAULT_GAMMA` for boxes."""
-    pool = isinstance(space, (FiniteSpace, IndexedSpace))
-    return default_gamma(space, gamma, FINITE_POOL_GAMMA if pool else DEFAULT_GAMMA)
+    return default_gamma(space, gamma,
+                         FINITE_POOL_GAMMA if is_finite_pool(space) else DEFAULT_GAMMA)
 
 
 class PDTS(ModelBasedSampler):
@@ -293,7 +298,7 @@ def default_risk_model(space: TaskSpace) -> str:
     forgetting for continuous spaces; per-item posteriors with a feature prior for finite
     pools, where neighbouring rows need not share difficulty.
     """
-    return "per_item" if isinstance(space, (FiniteSpace, IndexedSpace)) else "random_features"
+    return "per_item" if is_finite_pool(space) else "random_features"
 
 
 def _build_model(space: TaskSpace, risk_model: Any, settings: dict[str, Any] | None,
