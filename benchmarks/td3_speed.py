@@ -12,7 +12,9 @@ fills the buffer past `learning_starts`, then times three things on it:
 Levers: network widths, minibatch size, n_envs (one update per transition: `gradient_steps =
 n_envs`, `train_freq=1`), and two ways to cut per-update overhead on CPU: PyTorch's fused Adam
 (the benchmark's `td3.fused_adam` setting) and `nn.Module.compile()` (in
-place, so SB3's state_dict keys and checkpoints are unchanged) of the four networks. The learning
+place, so SB3's state_dict keys and checkpoints are unchanged) of the four networks. The
+benchmark's unfused Adam is torch's `foreach` form (bitwise its per-parameter loop); the
+"Adam loop" cases put back torch's CPU default to show what that saves. The learning
 rate does not change the cost of an update and is not measured. Rates are per CPU second of this
 process (the machine is shared) and per wall second. Prints a markdown table and the machine load
 (`/proc/loadavg`) before and after.
@@ -40,6 +42,7 @@ class Case:
     n_envs: int = 1
     gradient_steps: int | None = None  # None: n_envs (one update per transition)
     compile: bool = False
+    adam_foreach: bool = True  # False: torch's default per-parameter loop (same numbers)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -58,6 +61,8 @@ CASES = [
     Case("256-256, 10 envs", (256, 256), 256, 10),
     Case("64-64, fused Adam", (64, 64), extra={"td3.fused_adam": True}),
     Case("256-256, fused Adam", (256, 256), extra={"td3.fused_adam": True}),
+    Case("64-64, Adam loop", (64, 64), adam_foreach=False),
+    Case("256-256, Adam loop", (256, 256), adam_foreach=False),
     Case("64-64, compiled", (64, 64), compile=True),
     Case("256-256, compiled", (256, 256), compile=True),
 ]
@@ -85,6 +90,10 @@ def build(case: Case) -> Any:
 def speed_up(exp: Any, case: Case) -> float:
     """Compile the networks if the case says so; returns the seconds it took."""
     model = exp.model
+    if not case.adam_foreach:
+        for optimizer in (model.actor.optimizer, model.critic.optimizer):
+            for group in optimizer.param_groups:
+                group["foreach"] = False
     t0 = time.perf_counter()
     if case.compile:
         for net in (model.actor, model.actor_target, model.critic, model.critic_target):

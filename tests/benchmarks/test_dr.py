@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 pytest.importorskip("gymnasium")
 pytest.importorskip("stable_baselines3")
@@ -103,12 +104,32 @@ def test_fused_adam_reaches_every_optimizer_and_old_runs_read_as_unfused(tmp_pat
         policy = exp.model.policy
         for optimizer in (policy.actor.optimizer, policy.critic.optimizer):
             assert bool(optimizer.defaults.get("fused")) is fused
+            assert bool(optimizer.defaults.get("foreach")) is not fused  # unfused: foreach
         exp.close()
     # a run stored before the setting existed is the unfused run, so --resume still skips it
     config = lunar.resolve("erm", 0)
     stored = json.loads(json.dumps(config))
     del stored["td3"]["fused_adam"]
     assert lunar.config_class.upgrade(stored) == config
+
+
+def test_foreach_adam_trains_bitwise_as_the_per_parameter_loop():
+    """The unfused runs' Adam is torch's `foreach` form, not its default loop over parameters,
+    on the promise that it is the same arithmetic: the runs in docs/ were made with both."""
+    lunar = get_benchmark("lunarlander")
+    params = {}
+    for foreach in (True, False):
+        exp = _experiment(lunar, "erm", "default", n_envs=1, **{
+            "td3.learning_starts": 50, "td3.batch_size": 16, "td3.net_arch": [16, 16]})
+        policy = exp.model.policy
+        for optimizer in (policy.actor.optimizer, policy.critic.optimizer):
+            for group in optimizer.param_groups:
+                group["foreach"] = foreach
+        exp.model.learn(250, callback=exp.callback)
+        assert exp.callback.gradient_updates >= 150
+        params[foreach] = [p.detach().clone() for p in policy.parameters()]
+        exp.close()
+    assert all(torch.equal(a, b) for a, b in zip(params[True], params[False]))
 
 
 def test_random_warmup_steps_are_sb3s_uniform_exploration_and_old_runs_read_as_none(tmp_path):

@@ -382,8 +382,12 @@ class DRExperiment:
                                            td3.action_noise_sigma * np.ones(act_dim)),
             replay_buffer_class=TaskReplayBuffer,
             replay_buffer_kwargs={"sb3_global_rng": td3.buffer_rng == "sb3-global"},
-            policy_kwargs={"net_arch": list(td3.net_arch),
-                           **({"optimizer_kwargs": {"fused": True}} if td3.fused_adam else {})},
+            # torch's CPU Adam defaults to a Python loop over the parameters; `foreach` does the
+            # same per-element arithmetic in one call (bitwise the same parameters, checked in
+            # tests/benchmarks/test_dr.py) and is a few % faster at one update per transition
+            # (benchmarks/td3_speed.py). Not a setting, because it cannot change a result.
+            policy_kwargs={"net_arch": list(td3.net_arch), "optimizer_kwargs": (
+                {"fused": True} if td3.fused_adam else {"foreach": True})},
             policy_delay=td3.policy_delay,
             target_policy_noise=td3.target_policy_noise,
             target_noise_clip=td3.target_noise_clip, seed=_int_seed(s_model), device="cpu",
