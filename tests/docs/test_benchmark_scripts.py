@@ -128,6 +128,24 @@ def test_task_signal_reads_a_committed_tree(capsys):
     assert _script("task_signal").main([str(tree), "--k", "0"]) == 2
 
 
+def test_risk_replay_drift_splits_the_sequence_and_bins_the_first_coordinate():
+    import numpy as np
+
+    drift = _script("risk_replay").drift
+    rng = np.random.default_rng(0)
+    tasks = rng.uniform(8, 20, size=(90, 2))
+    risks = np.where(np.arange(90) < 45, tasks[:, 0], -tasks[:, 0]) + rng.normal(0, 0.1, 90)
+    seq = [(tasks[i:i + 10], risks[i:i + 10]) for i in range(0, 90, 10)]  # batches of 10
+    rows = drift(seq, 2, 8.0, 20.0)
+    assert [r["n"] for r in rows] == [45, 45]
+    assert rows[0]["pearson"] > 0.99 and rows[1]["pearson"] < -0.99  # the landscape turns over
+    for half, row in zip((slice(0, 45), slice(45, 90)), rows):
+        t, r = tasks[half, 0], risks[half]
+        for j, (lo, hi) in enumerate([(8, 12), (12, 16), (16, 20.1)]):
+            inside = (t >= lo) & (t < hi)
+            assert row["thirds"][j] == pytest.approx(r[inside].mean())
+
+
 def test_risk_replay_feeds_a_run_s_recorded_batches_to_fresh_samplers(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     import numpy as np
@@ -154,6 +172,11 @@ def test_risk_replay_feeds_a_run_s_recorded_batches_to_fresh_samplers(tmp_path, 
     out = capsys.readouterr().out
     assert f"| erm/seed0 | rf | {len(replay.rebatch(seq, 8))} | " in out
     assert replay.main([str(tmp_path), "--rebatch", "1"]) == 2
+    capsys.readouterr()
+    assert replay.main([str(tmp_path), "--drift", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "| erm/seed0 | 1 of 2 |" in out and "| erm/seed0 | 2 of 2 |" in out
+    assert replay.main([str(tmp_path), "--drift", "0"]) == 2
     (tmp_path / "empty").mkdir()
     assert replay.main([str(tmp_path / "empty")]) == 2  # no DR run there
     (tmp_path / "erm" / "seed0" / "result.json").unlink()  # as if still running
