@@ -11,6 +11,7 @@ import inspect
 from typing import Any
 
 from pdts.errors import UnknownNameError
+from pdts.risk_models.adaptive_memory import AdaptiveMemory
 from pdts.risk_models.base import RiskModel
 from pdts.risk_models.ensemble import DeepEnsemble
 from pdts.risk_models.gp import GaussianProcess
@@ -21,7 +22,7 @@ from pdts.seeding import SeedLike, seed_sequence, torch_generator
 
 RISK_MODELS: dict[str, type[RiskModel]] = {
     cls.name: cls for cls in (RiskLearner, GaussianProcess, RandomFeatureModel, DeepEnsemble,
-                              PerItemModel)
+                              PerItemModel, AdaptiveMemory)
 }
 
 
@@ -64,6 +65,6 @@ def _lookup(name: str) -> type[RiskModel]:
     return RISK_MODELS[name]
 
 
-__all__ = ["DeepEnsemble", "GaussianProcess", "PerItemModel", "RISK_MODELS", "RandomFeatureModel", "RiskLearner",
+__all__ = ["AdaptiveMemory", "DeepEnsemble", "GaussianProcess", "PerItemModel", "RISK_MODELS", "RandomFeatureModel", "RiskLearner",
            "RiskLearnerConfig", "RiskModel", "available_risk_models", "make_risk_model",
            "risk_model_settings"]
