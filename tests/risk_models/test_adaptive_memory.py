@@ -65,6 +65,8 @@ def test_a_restored_model_continues_exactly_and_a_bad_state_changes_nothing():
     broken = {**state, "models": state["models"][:1]}
     with pytest.raises(InputDataError, match="2 memories"):
         copy.load_state_dict(broken)
+    with pytest.raises(InputDataError, match="2 memories"):
+        copy.load_state_dict({**state, "active": "one"})
     bad_sub = {**state, "models": [state["models"][0], {**state["models"][1], "dim": 3}]}
     with pytest.raises(InputDataError):
         copy.load_state_dict(bad_sub)

@@ -107,16 +107,19 @@ class AdaptiveMemory(RiskModel):
         self._check_state(state, ("dim", "num_updates", "scores", "scored", "active", "models"))
         k = len(self.models)
         scores = np.asarray(state["scores"], dtype=np.float64)
+        active = state["active"]
         if (state["dim"] != self.dim or scores.shape != (k,) or not isinstance(state["models"],
                                                                                  list)
-                or len(state["models"]) != k or not 0 <= int(state["active"]) < k):
+                or len(state["models"]) != k or not isinstance(active, (int, np.integer))
+                or not 0 <= active < k):
             raise InputDataError(f"`state` must come from a {self.dim}-d {self.name} model with "
                                  f"{k} memories")
         # load into fresh models first, so that a bad sub-state leaves this one intact
-        fresh = [RandomFeatureModel(self.dim, num_features=self.num_features, half_life=h)
-                 for h in self.half_lives]
+        # (seed 0: the basis is replaced by the state's, so no entropy is drawn for it)
+        fresh = [RandomFeatureModel(self.dim, num_features=self.num_features, half_life=h,
+                                    seed=0) for h in self.half_lives]
         for model, sub in zip(fresh, state["models"]):
             model.load_state_dict(sub)
         self.models, self.scores = fresh, scores
         self.num_updates, self.scored = int(state["num_updates"]), int(state["scored"])
-        self.active = int(state["active"])
+        self.active = int(active)
