@@ -49,6 +49,19 @@ def test_one_half_life_is_the_random_feature_model():
         assert torch.equal(adaptive.sample(x_pool, 2, gen_a), fixed.sample(x_pool, 2, gen_b))
 
 
+@pytest.mark.parametrize("seed", [None, 4, "sampler"])
+def test_every_memory_shares_one_basis(seed):
+    if seed == "sampler":  # a sampler hands its model a SeedSequence stream
+        import pdts
+        space = pdts.Box([0, 0], [1, 1])
+        model = pdts.make_sampler("pdts", space, batch_size=4, seed=0,
+                                  risk_model="adaptive_memory").model
+    else:
+        model = AdaptiveMemory(2, seed=seed)
+    omegas = [m.features.omega for m in model.models]
+    assert len(omegas) == 3 and all(np.array_equal(o, omegas[0]) for o in omegas)
+
+
 def test_a_restored_model_continues_exactly_and_a_bad_state_changes_nothing():
     model = AdaptiveMemory(1, half_lives=[256.0, 32.0], seed=0)
     _turning(model, updates=40)
