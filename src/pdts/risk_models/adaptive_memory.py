@@ -9,7 +9,7 @@ half-life, all on the same random basis and seed, and before each update scores 
 Pearson correlation of its posterior mean with the batch's realised risks (what PDTS's ranking
 needs: the correlation ignores each model's own label standardisation). Scores are averaged
 with weights that halve every `score_half_life` updates; `sample` and `predict` use the best
-model so far (the first listed until two scored batches differ).
+model so far (the first listed until a scored batch ranks another one higher).
 
 Cost: every update trains each model and factors each one's posterior once, so it is
 `len(half_lives)` times the random-feature model's update; a draw costs what one model's does.
