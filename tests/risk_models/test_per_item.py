@@ -5,9 +5,10 @@ import pytest
 import torch
 
 import pdts
-from pdts.errors import InputDataError
+from pdts.errors import InputDataError, UnknownNameError
 from pdts.risk_models.ensemble import DeepEnsemble
 from pdts.risk_models.per_item import PerItemModel
+from pdts.risk_models.random_features import RandomFeatureModel
 
 
 def _pool(n=2000, d=4, seed=0):
@@ -253,6 +254,47 @@ def test_another_risk_model_as_prior():
                                          "settings": PerItemModel(4).settings()})
 
 
+def test_a_prior_model_by_name_is_built_here_and_seeded_from_the_model_seed():
+    features, truth, _ = _pool(n=300)
+    seq = np.random.SeedSequence(7)
+    model = PerItemModel(4, prior_model="random_features", prior_settings={"num_features": 32},
+                         seed=seq)
+    assert seq.n_children_spawned == 0  # the caller's sequence is left as it was
+    assert isinstance(model.prior_model, RandomFeatureModel)
+    assert model.settings()["prior_model"] == {"name": "random_features",
+                                               "settings": model.prior_model.settings()}
+    assert model.prior_model.num_features == 32
+    gen = _train(model, features, truth, 10)
+    assert model.prior_model.num_updates == 10
+    same = PerItemModel(4, prior_model="random_features", prior_settings={"num_features": 32},
+                        seed=np.random.SeedSequence(7))
+    _train(same, features, truth, 10)
+    assert torch.equal(same.sample(features, 3, torch.Generator().manual_seed(1)),
+                       model.sample(features, 3, torch.Generator().manual_seed(1)))
+    other_seed = PerItemModel(4, prior_model="random_features",
+                              prior_settings={"num_features": 32}, seed=8)
+    assert not np.array_equal(other_seed.prior_model.features.omega,
+                              model.prior_model.features.omega)
+    with pytest.raises(UnknownNameError):
+        PerItemModel(4, prior_model="no_such_model")
+
+
+def test_a_random_feature_prior_finds_a_hard_region_of_the_features_that_a_linear_one_cannot():
+    # unseen items inherit the prior's prediction: a bump inside the feature cube is invisible
+    # to a linear regression (the landscape suite's pool family, in miniature)
+    rng = np.random.default_rng(0)
+    features = np.unique(np.round(rng.random((1500, 3)), 3), axis=0)
+    bump = np.exp(-((features - 0.5) ** 2).sum(1) / (2 * 0.15**2))
+    truth = 3 * bump + 0.2 * rng.standard_normal(features.shape[0])
+    seen, unseen = np.arange(0, len(features), 2), np.arange(1, len(features), 2)
+    corr = {}
+    for prior in (None, "random_features"):
+        model = PerItemModel(3, prior_model=prior, seed=0)
+        gen = _train(model, features[seen], truth[seen], 40)
+        corr[prior] = pdts.pearson(model.predict(features[unseen], gen)[0], bump[unseen])
+    assert corr["random_features"] > 0.8 > 0.3 > corr[None]
+
+
 @pytest.mark.parametrize("call", [
     lambda m, g: m.update(np.zeros((2, 3)), [1.0, 2.0], g),
     lambda m, g: m.update(np.zeros((2, 4)), [1.0], g),
@@ -269,7 +311,9 @@ def test_bad_inputs_raise(call):
 
 @pytest.mark.parametrize("settings", [
     {"half_life": 0}, {"features": "poly"}, {"num_features": 0}, {"lengthscale": -1.0},
-    {"noise_floor": -0.1}, {"clip": 0}, {"prior_model": "gp"}, {"weight_prior_std": np.nan},
+    {"noise_floor": -0.1}, {"clip": 0}, {"prior_model": 3}, {"weight_prior_std": np.nan},
+    {"prior_model": "per_item"}, {"prior_settings": {"num_features": 8}},
+    {"prior_model": "random_features", "prior_settings": [8]},
 ])
 def test_bad_settings_raise(settings):
     with pytest.raises(InputDataError):

@@ -32,6 +32,50 @@ def test_ids_without_features_get_no_diversity_unless_asked(name):
     assert pdts.make_sampler(name, bare, batch_size=4, seed=0, gamma=3.0).selector.gamma == 3.0
 
 
+@pytest.mark.parametrize("name", ["pdts", "mpts"])
+def test_finite_pools_with_features_shrink_items_toward_a_random_feature_prior(name):
+    from pdts.risk_models import PerItemModel, RandomFeatureModel
+    features = np.random.default_rng(0).random((50, 3))
+    for space in (pdts.IndexedSpace(50, features=features), pdts.FiniteSpace(features)):
+        model = pdts.make_sampler(name, space, batch_size=4, seed=0).model
+        assert isinstance(model, PerItemModel)
+        assert isinstance(model.prior_model, RandomFeatureModel) and model.prior_model.dim == 3
+        # the user's settings win, and `prior_model=None` is the linear prior of before
+        linear = pdts.make_sampler(name, space, batch_size=4, seed=0,
+                                   risk_model_settings={"prior_model": None}).model
+        assert linear.prior_model is None
+        tuned = pdts.make_sampler(name, space, batch_size=4, seed=0,
+                                  risk_model_settings={"half_life": 500.0}).model
+        assert tuned.half_life == 500.0 and isinstance(tuned.prior_model, RandomFeatureModel)
+    bare = pdts.make_sampler(name, pdts.IndexedSpace(50), batch_size=4, seed=0).model
+    assert isinstance(bare, PerItemModel) and bare.prior_model is None
+    box = pdts.make_sampler(name, pdts.Box([0.0], [1.0]), batch_size=4, seed=0).model
+    assert isinstance(box, RandomFeatureModel)
+
+
+def test_default_pool_sampler_is_reproducible_and_resumes_exactly():
+    features = np.random.default_rng(0).random((200, 3))
+    space = pdts.FiniteSpace(features)
+
+    def risks(tasks):
+        return (tasks[:, 0] > 0.7) + 0.1 * tasks[:, 1]
+
+    runs = []
+    for _ in range(2):
+        sampler = pdts.make_sampler("pdts", space, batch_size=8, seed=3)
+        batches = []
+        for _ in range(6):
+            tasks = sampler.sample()
+            sampler.update(tasks, risks(tasks))
+            batches.append(tasks)
+        runs.append((sampler, batches))
+    np.testing.assert_array_equal(np.concatenate(runs[0][1]), np.concatenate(runs[1][1]))
+    state = runs[0][0].state_dict()
+    resumed = pdts.make_sampler("pdts", space, batch_size=8, seed=99)
+    resumed.load_state_dict(state)
+    np.testing.assert_array_equal(resumed.sample(), runs[0][0].sample())
+
+
 def test_default_pdts_picks_do_not_depend_on_the_label_scale():
     # rank scores: the same draws on any label scale select the same batch (the risk model's
     # standardisation makes its draws scale-free; the ranks make the selection so too)

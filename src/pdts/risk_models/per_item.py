@@ -62,8 +62,13 @@ class PerItemModel(RiskModel):
         residual_floor: lower bound on `tau`, so no item is ever taken as fully explained by
             its features.
         clip: standardised labels are clipped to `[-clip, clip]`.
-        prior_model: any RiskModel to use instead of the regression as `f` (it is updated with
-            the same batches, and must predict on a standardised scale like this one).
+        prior_model: a RiskModel, or the name of one (`pdts.available_risk_models()`, built
+            here for `dim`-d rows with `prior_settings` and a seed derived from `seed`), to use
+            instead of the regression as `f` (it is updated with the same batches, and must
+            predict on a standardised scale like this one). Samplers on finite pools with
+            features default to `"random_features"`: a smooth feature prior, where the linear
+            one cannot follow a hard region of the feature space.
+        prior_settings: settings of a `prior_model` given by name.
         seed: seeds the random Fourier frequencies.
     """
 
@@ -73,7 +78,8 @@ class PerItemModel(RiskModel):
         self, dim: int, *, half_life: float = 1000.0, features: str = "linear",
         num_features: int = 64, lengthscale: float = 0.25, weight_prior_std: float = 1.0,
         noise_prior: float = 0.5, noise_floor: float = 0.05, residual_floor: float = 0.05,
-        clip: float = 5.0, prior_model: RiskModel | None = None, seed: SeedLike = None,
+        clip: float = 5.0, prior_model: RiskModel | str | None = None,
+        prior_settings: dict[str, Any] | None = None, seed: SeedLike = None,
     ) -> None:
         super().__init__(check_positive_int(dim, "dim"))
         self.half_life = check_real(half_life, "half_life", low=0, low_open=True)
@@ -86,15 +92,32 @@ class PerItemModel(RiskModel):
         self.noise_floor = check_real(noise_floor, "noise_floor", low=0)
         self.residual_floor = check_real(residual_floor, "residual_floor", low=0)
         self.clip = check_real(clip, "clip", low=0, low_open=True)
+        root = seed_sequence(seed)
+        if prior_settings is not None and not isinstance(prior_model, str):
+            raise InputDataError("`prior_settings` apply to a `prior_model` given by name; got "
+                                 f"prior_model={type(prior_model).__name__}")
+        if prior_settings is not None and not isinstance(prior_settings, dict):
+            raise InputDataError(f"`prior_settings` must be a dict or None; got "
+                                 f"{type(prior_settings).__name__}")
+        if isinstance(prior_model, str):
+            # by name, so that a sampler's settings (and a run's JSON config) can choose it;
+            # imported here because the registry imports this module
+            from pdts.risk_models import make_risk_model
+            if prior_model == self.name:
+                raise InputDataError(f"`prior_model` must be another model than {self.name!r}")
+            # the first child of `root`, computed without spawning from it, so that a caller's
+            # SeedSequence is left as it was (spawning mutates it)
+            child = np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, 0))
+            prior_model = make_risk_model(prior_model, dim, seed=child, **(prior_settings or {}))
         if prior_model is not None and not isinstance(prior_model, RiskModel):
-            raise InputDataError(f"`prior_model` must be a RiskModel or None; got "
-                                 f"{type(prior_model).__name__}")
+            raise InputDataError(f"`prior_model` must be a RiskModel, a risk model's name or "
+                                 f"None; got {type(prior_model).__name__}")
         if prior_model is not None and prior_model.dim != dim:
             raise InputDataError(f"`prior_model` must take {dim}-d rows; got one for "
                                  f"{prior_model.dim}-d rows")
         self.prior_model = prior_model
         if self.features == "rff":
-            rng = numpy_rng(seed_sequence(seed))
+            rng = numpy_rng(root)
             self._omega = rng.standard_normal((dim, self.num_features)) / self.lengthscale
             self._phase = rng.uniform(0.0, 2 * math.pi, self.num_features)
         else:

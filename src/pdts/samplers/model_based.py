@@ -296,9 +296,25 @@ def default_risk_model(space: TaskSpace) -> str:
 
     Chosen on the landscape suite (docs/results/landscapes.md): random-feature BLR with
     forgetting for continuous spaces; per-item posteriors with a feature prior for finite
-    pools, where neighbouring rows need not share difficulty.
+    pools, where neighbouring rows need not share difficulty (its settings:
+    `default_risk_model_settings`).
     """
     return "per_item" if is_finite_pool(space) else "random_features"
+
+
+def default_risk_model_settings(space: TaskSpace) -> dict[str, Any]:
+    """Settings of `default_risk_model(space)` beyond its own defaults.
+
+    Finite pools with features shrink each item toward the continuous spaces' default model on
+    the feature rows (`prior_model="random_features"`) rather than toward a linear regression,
+    which cannot follow a hard region inside the feature space: on the landscape suite's pool
+    family -25.7 / -30.4 / -25.8 % against ERM at 50 / 200 / 1000 updates, against -20.5 /
+    -30.3 / -25.5 % with the linear prior (docs/results/landscapes.md). Ids without features
+    keep the linear prior: their one coordinate, the id, has no geometry for a kernel to fit.
+    """
+    if is_finite_pool(space) and not is_featureless(space):
+        return {"prior_model": "random_features"}
+    return {}
 
 
 def _build_model(space: TaskSpace, risk_model: Any, settings: dict[str, Any] | None,
@@ -325,12 +341,13 @@ def _build_model(space: TaskSpace, risk_model: Any, settings: dict[str, Any] | N
             raise InputDataError(f"`risk_model` must be built for this space's dimension {dim}; "
                                  f"got a model of dimension {risk_model.dim}")
         return risk_model
-    if risk_model is None:
-        risk_model = default_risk_model(space)
-    if not isinstance(risk_model, str):
-        raise InputDataError("`risk_model` must be a name from pdts.available_risk_models() or "
-                             f"a RiskModel instance; got {type(risk_model).__name__}")
     if settings is not None and not isinstance(settings, dict):
         raise InputDataError(f"`risk_model_settings` must be a dict; got "
                              f"{type(settings).__name__}")
+    if risk_model is None:
+        risk_model = default_risk_model(space)
+        settings = {**default_risk_model_settings(space), **(settings or {})}
+    if not isinstance(risk_model, str):
+        raise InputDataError("`risk_model` must be a name from pdts.available_risk_models() or "
+                             f"a RiskModel instance; got {type(risk_model).__name__}")
     return make_risk_model(risk_model, dim, seed=seed, **(settings or {}))
