@@ -4,7 +4,7 @@ from pdts.reporting import load_runs
 from pdts.reporting.aggregate import group_runs
 from pdts.reporting.markdown import render
 
-from synthetic_runs import loss_runs, old_runs, return_runs
+from synthetic_runs import LOSS_META, eval_record, loss_runs, old_runs, return_runs, write_run
 
 
 def _render(root: Path) -> str:
@@ -29,6 +29,16 @@ def test_bold_marks_the_highest_return_per_column(tmp_path):
     assert "| erm | 2 | **150.000 ± 50.000** | 19.000 ± 10.000 | 20.000 ± 10.000 |" in text
     assert "| pdts | 2 | 60.000 ± 10.000 | **49.000 ± 10.000** | **50.000 ± 10.000** |" in text
     assert "budget (env steps)" in text
+
+
+def test_a_method_with_fewer_seeds_is_not_marked_best(tmp_path):
+    # mpts has one seed, better than both 3-seed means: the bold stays with the best 3-seed row
+    loss_runs(tmp_path)
+    final = eval_record("test", 20, 0.1, 0.2)
+    write_run(tmp_path, "toy-loss", "mpts", 0, meta=LOSS_META, final=final)
+    text = _render(tmp_path)
+    assert "| mpts | 1 | 0.100 |" in text and "**0.100" not in text
+    assert "| pdts | 3 | **1.000 ± 0.289** | **1.000 ± 0.577** | **2.000 ± 0.577** |" in text
 
 
 def test_interval_table_brackets_the_estimates(tmp_path):

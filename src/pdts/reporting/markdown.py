@@ -1,6 +1,6 @@
 """The markdown report: per benchmark, tables of the final and the selected evaluation, the
 bootstrap intervals, and the compute per run; bold marks the best value in each column in the
-metric's own direction."""
+metric's own direction, among the methods with the most seeds in that column."""
 
 from __future__ import annotations
 
@@ -70,8 +70,11 @@ def _short(column: str) -> str:
 
 
 def _best(cells: dict[str, dict[str, Cell]], column: str, higher: bool, attr: str) -> float:
-    """The best value of `column`: in the metric's direction, except a success rate (higher)."""
-    values = [getattr(row[column], attr) for row in cells.values()]
+    """The best value of `column`: in the metric's direction, except a success rate (higher),
+    among the rows with the most seeds in it (a method run on one seed while the others have
+    five is not marked best on the strength of one draw)."""
+    most = max(row[column].n for row in cells.values())
+    values = [getattr(row[column], attr) for row in cells.values() if row[column].n == most]
     return max(values) if higher or column.endswith("_success") else min(values)
 
 
