@@ -14,7 +14,9 @@ n_envs`, `train_freq=1`), and two ways to cut per-update overhead on CPU: PyTorc
 (the benchmark's `td3.fused_adam` setting) and `nn.Module.compile()` (in
 place, so SB3's state_dict keys and checkpoints are unchanged) of the four networks. The
 benchmark's unfused Adam is torch's `foreach` form (bitwise its per-parameter loop); the
-"Adam loop" cases put back torch's CPU default to show what that saves. The learning
+"Adam loop" cases put back torch's CPU default to show what that saves; likewise the benchmark's
+TD3 policy skips SB3's no-op mode switches (`ModeCachingTD3Policy`, bitwise the same training)
+and the "SB3 mode switches" cases put them back. The learning
 rate does not change the cost of an update and is not measured. Rates are per CPU second of this
 process (the machine is shared) and per wall second. Prints a markdown table and the machine load
 (`/proc/loadavg`) before and after.
@@ -43,6 +45,7 @@ class Case:
     gradient_steps: int | None = None  # None: n_envs (one update per transition)
     compile: bool = False
     adam_foreach: bool = True  # False: torch's default per-parameter loop (same numbers)
+    mode_caching: bool = True  # False: SB3's own set_training_mode on every call (same numbers)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -63,6 +66,8 @@ CASES = [
     Case("256-256, fused Adam", (256, 256), extra={"td3.fused_adam": True}),
     Case("64-64, Adam loop", (64, 64), adam_foreach=False),
     Case("256-256, Adam loop", (256, 256), adam_foreach=False),
+    Case("64-64, SB3 mode switches", (64, 64), mode_caching=False),
+    Case("256-256, SB3 mode switches", (256, 256), mode_caching=False),
     Case("64-64, compiled", (64, 64), compile=True),
     Case("256-256, compiled", (256, 256), compile=True),
 ]
@@ -90,6 +95,12 @@ def build(case: Case) -> Any:
 def speed_up(exp: Any, case: Case) -> float:
     """Compile the networks if the case says so; returns the seconds it took."""
     model = exp.model
+    if not case.mode_caching:  # SB3's own method on the benchmark's policy object
+        import types
+
+        from stable_baselines3.td3.policies import TD3Policy
+        model.policy.set_training_mode = types.MethodType(TD3Policy.set_training_mode,
+                                                          model.policy)
     if not case.adam_foreach:
         for optimizer in (model.actor.optimizer, model.critic.optimizer):
             for group in optimizer.param_groups:

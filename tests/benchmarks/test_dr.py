@@ -132,6 +132,33 @@ def test_foreach_adam_trains_bitwise_as_the_per_parameter_loop():
     assert all(torch.equal(a, b) for a, b in zip(params[True], params[False]))
 
 
+def test_the_mode_caching_policy_trains_bitwise_as_sb3s_mlp_policy():
+    """The DR runs' TD3 policy skips SB3's no-op mode switches, on the promise that nothing
+    else changes: runs in docs/ were made with SB3's own policy and with this one."""
+    import types
+
+    from stable_baselines3.td3.policies import TD3Policy
+
+    from pdts.integrations.sb3 import ModeCachingTD3Policy
+
+    lunar = get_benchmark("lunarlander")
+    state = {}
+    for caching in (True, False):
+        exp = _experiment(lunar, "pdts", "default", n_envs=1, **{
+            "td3.learning_starts": 50, "td3.batch_size": 16, "td3.net_arch": [16, 16]})
+        policy = exp.model.policy
+        assert isinstance(policy, ModeCachingTD3Policy)
+        if not caching:  # SB3's own method on the same object
+            policy.set_training_mode = types.MethodType(TD3Policy.set_training_mode, policy)
+        exp.model.learn(250, callback=exp.callback)
+        assert exp.callback.gradient_updates >= 150
+        state[caching] = ([p.detach().clone() for p in policy.parameters()],
+                          exp.model.replay_buffer.actions[:250].copy())
+        exp.close()
+    assert all(torch.equal(a, b) for a, b in zip(state[True][0], state[False][0]))
+    assert (state[True][1] == state[False][1]).all()
+
+
 def test_random_warmup_steps_are_sb3s_uniform_exploration_and_old_runs_read_as_none(tmp_path):
     lunar = get_benchmark("lunarlander")
     first_actions = {}

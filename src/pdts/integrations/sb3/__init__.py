@@ -5,6 +5,7 @@ weights act on training (TD3/SAC/DDPG through a replay buffer; PPO/A2C get tasks
   `sampler_weights_act`.
 - `buffer`: `TaskReplayBuffer` (holds episodes until judged; weighted sampling).
 - `schedule`: `UpdateSchedule` (gradient steps follow the transitions that entered training).
+- `policy`: `ModeCachingTD3Policy` (TD3's MLP policy without redundant mode switches; faster).
 """
 
 from pdts.errors import MissingDependencyError
@@ -23,7 +24,8 @@ from pdts.integrations.sb3.callback import (  # noqa: E402
     make_task_vec_env,
     sampler_weights_act,
 )
+from pdts.integrations.sb3.policy import ModeCachingTD3Policy  # noqa: E402
 from pdts.integrations.sb3.schedule import UpdateSchedule  # noqa: E402
 
-__all__ = ["TaskReplayBuffer", "TaskSamplingCallback", "UpdateSchedule", "make_task_vec_env",
-           "sampler_weights_act"]
+__all__ = ["ModeCachingTD3Policy", "TaskReplayBuffer", "TaskSamplingCallback", "UpdateSchedule",
+           "make_task_vec_env", "sampler_weights_act"]
