@@ -113,23 +113,34 @@ def test_fused_adam_reaches_every_optimizer_and_old_runs_read_as_unfused(tmp_pat
     assert lunar.config_class.upgrade(stored) == config
 
 
+def _tiny_td3_run(method, change):
+    """Parameters and first actions after 250 steps of a small one-env DR run, with
+    `change(policy)` applied before training."""
+    exp = _experiment(get_benchmark("lunarlander"), method, "default", n_envs=1, **{
+        "td3.learning_starts": 50, "td3.batch_size": 16, "td3.net_arch": [16, 16]})
+    change(exp.model.policy)
+    exp.model.learn(250, callback=exp.callback)
+    assert exp.callback.gradient_updates >= 150
+    out = ([p.detach().clone() for p in exp.model.policy.parameters()],
+           exp.model.replay_buffer.actions[:250].copy())
+    exp.close()
+    return out
+
+
+def _same_run(a, b):
+    return all(torch.equal(x, y) for x, y in zip(a[0], b[0])) and (a[1] == b[1]).all()
+
+
 def test_foreach_adam_trains_bitwise_as_the_per_parameter_loop():
     """The unfused runs' Adam is torch's `foreach` form, not its default loop over parameters,
     on the promise that it is the same arithmetic: the runs in docs/ were made with both."""
-    lunar = get_benchmark("lunarlander")
-    params = {}
-    for foreach in (True, False):
-        exp = _experiment(lunar, "erm", "default", n_envs=1, **{
-            "td3.learning_starts": 50, "td3.batch_size": 16, "td3.net_arch": [16, 16]})
-        policy = exp.model.policy
-        for optimizer in (policy.actor.optimizer, policy.critic.optimizer):
-            for group in optimizer.param_groups:
-                group["foreach"] = foreach
-        exp.model.learn(250, callback=exp.callback)
-        assert exp.callback.gradient_updates >= 150
-        params[foreach] = [p.detach().clone() for p in policy.parameters()]
-        exp.close()
-    assert all(torch.equal(a, b) for a, b in zip(params[True], params[False]))
+    def adam(foreach):
+        def change(policy):
+            for optimizer in (policy.actor.optimizer, policy.critic.optimizer):
+                for group in optimizer.param_groups:
+                    group["foreach"] = foreach
+        return change
+    assert _same_run(_tiny_td3_run("erm", adam(True)), _tiny_td3_run("erm", adam(False)))
 
 
 def test_the_mode_caching_policy_trains_bitwise_as_sb3s_mlp_policy():
@@ -141,22 +152,13 @@ def test_the_mode_caching_policy_trains_bitwise_as_sb3s_mlp_policy():
 
     from pdts.integrations.sb3 import ModeCachingTD3Policy
 
-    lunar = get_benchmark("lunarlander")
-    state = {}
-    for caching in (True, False):
-        exp = _experiment(lunar, "pdts", "default", n_envs=1, **{
-            "td3.learning_starts": 50, "td3.batch_size": 16, "td3.net_arch": [16, 16]})
-        policy = exp.model.policy
+    def check(policy):
         assert isinstance(policy, ModeCachingTD3Policy)
-        if not caching:  # SB3's own method on the same object
-            policy.set_training_mode = types.MethodType(TD3Policy.set_training_mode, policy)
-        exp.model.learn(250, callback=exp.callback)
-        assert exp.callback.gradient_updates >= 150
-        state[caching] = ([p.detach().clone() for p in policy.parameters()],
-                          exp.model.replay_buffer.actions[:250].copy())
-        exp.close()
-    assert all(torch.equal(a, b) for a, b in zip(state[True][0], state[False][0]))
-    assert (state[True][1] == state[False][1]).all()
+
+    def sb3s_own(policy):  # SB3's method on the same object
+        policy.set_training_mode = types.MethodType(TD3Policy.set_training_mode, policy)
+
+    assert _same_run(_tiny_td3_run("pdts", check), _tiny_td3_run("pdts", sb3s_own))
 
 
 def test_random_warmup_steps_are_sb3s_uniform_exploration_and_old_runs_read_as_none(tmp_path):
