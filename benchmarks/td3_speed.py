@@ -15,13 +15,14 @@ n_envs`, `train_freq=1`), and two ways to cut per-update overhead on CPU: PyTorc
 place, so SB3's state_dict keys and checkpoints are unchanged) of the four networks. The
 benchmark's unfused Adam is torch's `foreach` form (bitwise its per-parameter loop); the
 "Adam loop" cases put back torch's CPU default to show what that saves; likewise the benchmark's
-TD3 policy skips SB3's no-op mode switches (`ModeCachingTD3Policy`, bitwise the same training)
-and the "SB3 mode switches" cases put them back. The learning
+TD3 policy writes the training-mode flags itself (`FastModeTD3Policy`, bitwise the same
+training) and the "SB3 mode switches" cases put back SB3's `set_training_mode`. The learning
 rate does not change the cost of an update and is not measured. Rates are per CPU second of this
 process (the machine is shared) and per wall second. Prints a markdown table and the machine load
 (`/proc/loadavg`) before and after.
 
     OMP_NUM_THREADS=1 python benchmarks/td3_speed.py [--updates 1000] [--only NAME ...]
+    OMP_NUM_THREADS=1 python benchmarks/td3_speed.py --mode-share [--updates 1000]
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ class Case:
     gradient_steps: int | None = None  # None: n_envs (one update per transition)
     compile: bool = False
     adam_foreach: bool = True  # False: torch's default per-parameter loop (same numbers)
-    mode_caching: bool = True  # False: SB3's own set_training_mode on every call (same numbers)
+    fast_mode: bool = True  # False: SB3's own set_training_mode (same numbers)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -66,8 +67,8 @@ CASES = [
     Case("256-256, fused Adam", (256, 256), extra={"td3.fused_adam": True}),
     Case("64-64, Adam loop", (64, 64), adam_foreach=False),
     Case("256-256, Adam loop", (256, 256), adam_foreach=False),
-    Case("64-64, SB3 mode switches", (64, 64), mode_caching=False),
-    Case("256-256, SB3 mode switches", (256, 256), mode_caching=False),
+    Case("64-64, SB3 mode switches", (64, 64), fast_mode=False),
+    Case("256-256, SB3 mode switches", (256, 256), fast_mode=False),
     Case("64-64, compiled", (64, 64), compile=True),
     Case("256-256, compiled", (256, 256), compile=True),
 ]
@@ -95,7 +96,7 @@ def build(case: Case) -> Any:
 def speed_up(exp: Any, case: Case) -> float:
     """Compile the networks if the case says so; returns the seconds it took."""
     model = exp.model
-    if not case.mode_caching:  # SB3's own method on the benchmark's policy object
+    if not case.fast_mode:  # SB3's own method on the benchmark's policy object
         import types
 
         from stable_baselines3.td3.policies import TD3Policy
@@ -152,14 +153,54 @@ def measure(case: Case, updates: int) -> dict[str, Any]:
     }
 
 
+def mode_switch_share(steps: int) -> list[str]:
+    """CPU time inside `policy.set_training_mode` in the 64-64 loop, SB3's switch against the
+    benchmark's `FastModeTD3Policy`, alternated twice on one experiment (timing the calls
+    themselves, so the machine's load moves both sides alike)."""
+    import types
+
+    from stable_baselines3.td3.policies import TD3Policy
+
+    from pdts.integrations.sb3 import FastModeTD3Policy
+
+    exp = build(next(c for c in CASES if c.name == "64-64"))
+    exp.train(exp.cfg.td3.learning_starts + 200)
+    policy, lines = exp.model.policy, []
+    for name, method in (("SB3's", TD3Policy.set_training_mode),
+                         ("FastModeTD3Policy", FastModeTD3Policy.set_training_mode)) * 2:
+        spent = {"calls": 0, "cpu": 0.0}
+
+        def timed(self: Any, mode: bool, method: Any = method, spent: dict = spent) -> None:
+            spent["calls"] += 1
+            c0 = time.process_time()
+            method(self, mode)
+            spent["cpu"] += time.process_time() - c0
+
+        policy.set_training_mode = types.MethodType(timed, policy)
+        s0 = exp.counter()
+        _, cpu = _timed(lambda: exp.train(s0 + steps))
+        n = exp.counter() - s0
+        lines.append(f"{name} set_training_mode: {spent['calls'] / n:.2f} calls per env step, "
+                     f"{1e6 * spent['cpu'] / spent['calls']:.0f} us of CPU each, "
+                     f"{100 * spent['cpu'] / cpu:.1f} % of the loop's CPU ({n} steps, "
+                     f"{n / cpu:.0f} steps per CPU s)")
+    exp.close()
+    return lines
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=1000,
                         help="gradient updates (and collection steps) per measurement")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME",
                         help="run only the cases whose name contains one of these strings")
+    parser.add_argument("--mode-share", action="store_true",
+                        help="only the share of the 64-64 loop spent switching training modes")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.mode_share:
+        print("\n".join(mode_switch_share(args.updates)))
+        return
     cases = [c for c in CASES if not args.only or any(s in c.name for s in args.only)]
     before, t_all = load(), time.perf_counter()
     rows = []

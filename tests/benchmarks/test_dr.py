@@ -143,17 +143,17 @@ def test_foreach_adam_trains_bitwise_as_the_per_parameter_loop():
     assert _same_run(_tiny_td3_run("erm", adam(True)), _tiny_td3_run("erm", adam(False)))
 
 
-def test_the_mode_caching_policy_trains_bitwise_as_sb3s_mlp_policy():
-    """The DR runs' TD3 policy skips SB3's no-op mode switches, on the promise that nothing
-    else changes: runs in docs/ were made with SB3's own policy and with this one."""
+def test_the_fast_mode_policy_trains_bitwise_as_sb3s_mlp_policy():
+    """The DR runs' TD3 policy writes the training-mode flags itself, on the promise that
+    nothing else changes: runs in docs/ were made with SB3's own policy and with this one."""
     import types
 
     from stable_baselines3.td3.policies import TD3Policy
 
-    from pdts.integrations.sb3 import ModeCachingTD3Policy
+    from pdts.integrations.sb3 import FastModeTD3Policy
 
     def check(policy):
-        assert isinstance(policy, ModeCachingTD3Policy)
+        assert isinstance(policy, FastModeTD3Policy)
 
     def sb3s_own(policy):  # SB3's method on the same object
         policy.set_training_mode = types.MethodType(TD3Policy.set_training_mode, policy)

@@ -342,7 +342,7 @@ class DRExperiment:
 
             import pdts.envs  # noqa: F401  (registers the ids)
             from pdts.integrations.sb3 import (
-                ModeCachingTD3Policy,
+                FastModeTD3Policy,
                 TaskReplayBuffer,
                 TaskSamplingCallback,
                 make_task_vec_env,
@@ -374,10 +374,10 @@ class DRExperiment:
             vec_cls)
         act_dim = self.venv.action_space.shape[0]
         self.model = TD3(
-            # SB3's "MlpPolicy" for TD3, minus two or three no-op mode switches per step
-            # (bitwise the same training, tests/integrations/sb3/test_policy.py; ~10 % faster
-            # at one update per transition)
-            ModeCachingTD3Policy, self.venv, learning_rate=td3.learning_rate,
+            # SB3's "MlpPolicy" for TD3 with the mode flags written directly (bitwise the same
+            # training, tests/benchmarks/test_dr.py; SB3's switch was 7.7 % of a
+            # one-update-per-transition run at 64-64)
+            FastModeTD3Policy, self.venv, learning_rate=td3.learning_rate,
             buffer_size=_buffer_size(cfg), learning_starts=td3.random_warmup_steps,
             batch_size=td3.batch_size,
             tau=td3.tau, gamma=td3.gamma, train_freq=(td3.train_freq, "step"),

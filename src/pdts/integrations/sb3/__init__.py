@@ -5,7 +5,7 @@ weights act on training (TD3/SAC/DDPG through a replay buffer; PPO/A2C get tasks
   `sampler_weights_act`.
 - `buffer`: `TaskReplayBuffer` (holds episodes until judged; weighted sampling).
 - `schedule`: `UpdateSchedule` (gradient steps follow the transitions that entered training).
-- `policy`: `ModeCachingTD3Policy` (TD3's MLP policy without redundant mode switches; faster).
+- `policy`: `FastModeTD3Policy` (TD3's MLP policy with a cheaper training-mode switch).
 """
 
 from pdts.errors import MissingDependencyError
@@ -24,8 +24,8 @@ from pdts.integrations.sb3.callback import (  # noqa: E402
     make_task_vec_env,
     sampler_weights_act,
 )
-from pdts.integrations.sb3.policy import ModeCachingTD3Policy  # noqa: E402
+from pdts.integrations.sb3.policy import FastModeTD3Policy  # noqa: E402
 from pdts.integrations.sb3.schedule import UpdateSchedule  # noqa: E402
 
-__all__ = ["ModeCachingTD3Policy", "TaskReplayBuffer", "TaskSamplingCallback", "UpdateSchedule",
+__all__ = ["FastModeTD3Policy", "TaskReplayBuffer", "TaskSamplingCallback", "UpdateSchedule",
            "make_task_vec_env", "sampler_weights_act"]
