@@ -105,9 +105,15 @@ def test_steps_to_erm_best_average(tmp_path):
     text = _render(tmp_path)
     assert ("Steps to erm's best average (`val_mean` averaged over seeds at each evaluation; "
             "erm reaches 50.000 at 2000 env steps") in text
-    assert "| erm | 2000 | x1.00 |" in text
-    assert "| pdts | 1000 | x2.00 |" in text
-    assert "| mpts | not within 2000 | - |" in text
+    assert "| erm | 2 | 2000 | x1.00 |" in text
+    assert "| pdts | 2 | 1000 | x2.00 |" in text
+    assert "| mpts | 2 | not within 2000 | - |" in text
+    assert "fewer seeds" not in text
+    evals = [eval_record("val", 1000 * k, float(v), 0.0) for k, v in enumerate((0, 60, 40))]
+    write_run(tmp_path, "toy-return", "drm", 0, meta=RETURN_META, final=evals[-1], evals=evals)
+    text = _render(tmp_path)
+    assert "| drm | 1 | 1000 | x2.00 |" in text
+    assert "drm: fewer seeds than erm" in text
 
 
 def test_no_steps_table_without_erm_or_with_one_evaluation(tmp_path):

@@ -217,12 +217,18 @@ def steps(by_label: dict[str, list[Run]], split: str, higher: bool, unit: str) -
     lines = [f"Steps to {found.reference}'s best average (`{key}` averaged over seeds at each "
              f"evaluation; {found.reference} reaches {found.target:.3f} at "
              f"{found.reference_at:g} {unit}; resolution: the evaluation interval):", "",
-             f"| method | first evaluation at or past it ({unit}) | "
-             f"{found.reference}'s steps / these |", "|---|---|---|"]
+             f"| method | seeds | first evaluation at or past it ({unit}) | "
+             f"{found.reference}'s steps / these |", "|---|---|---|---|"]
     for label in by_label:
         at, ratio = found.at[label], found.speedup(label)
         reached = f"{at:g}" if at is not None else f"not within {found.last[label]:g}"
-        lines.append(f"| {label} | {reached} | {'-' if ratio is None else f'x{ratio:.2f}'} |")
+        lines.append(f"| {label} | {len(by_label[label])} | {reached} | "
+                     f"{'-' if ratio is None else f'x{ratio:.2f}'} |")
+    fewer = [label for label, runs in by_label.items()
+             if len(runs) < len(by_label[found.reference])]
+    if fewer:  # a seed-mean over fewer seeds swings further: it passes a fixed target sooner
+        lines += ["", f"{', '.join(fewer)}: fewer seeds than {found.reference}, so a noisier "
+                  "seed-mean curve against the reference's; compare on equal seeds."]
     return lines + [""]
 
 
