@@ -308,7 +308,7 @@ def default_risk_model_settings(space: TaskSpace) -> dict[str, Any]:
     Finite pools with features shrink each item toward the continuous spaces' default model on
     the feature rows (`prior_model="random_features"`) rather than toward a linear regression,
     which cannot follow a hard region inside the feature space: on the landscape suite's pool
-    family -25.7 / -30.4 / -25.8 % against ERM at 50 / 200 / 1000 updates, against -20.5 /
+    family -25.6 / -30.5 / -25.6 % against ERM at 50 / 200 / 1000 updates, against -20.5 /
     -30.3 / -25.5 % with the linear prior (docs/results/landscapes.md). Ids without features
     keep the linear prior: their one coordinate, the id, has no geometry for a kernel to fit.
     """
