@@ -34,6 +34,14 @@ def spawn(seed: SeedLike, n: int) -> list[np.random.SeedSequence]:
     return seed_sequence(seed).spawn(n)
 
 
+def copy_sequence(seq: np.random.SeedSequence) -> np.random.SeedSequence:
+    """A `SeedSequence` in the same state as `seq`: spawning from the copy gives the children
+    `seq` would give next, and leaves `seq` as it was (spawning mutates a sequence, so models
+    handed one shared object would each get a different stream)."""
+    return np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key,
+                                  n_children_spawned=seq.n_children_spawned)
+
+
 def numpy_rng(seq: np.random.SeedSequence) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seq))
 

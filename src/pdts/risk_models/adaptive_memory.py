@@ -25,7 +25,7 @@ from pdts.errors import InputDataError, check_positive_int
 from pdts.metrics import pearson
 from pdts.risk_models.base import RiskModel
 from pdts.risk_models.random_features import RandomFeatureModel
-from pdts.seeding import SeedLike, seed_sequence
+from pdts.seeding import SeedLike, copy_sequence, seed_sequence
 
 
 class AdaptiveMemory(RiskModel):
@@ -59,13 +59,9 @@ class AdaptiveMemory(RiskModel):
         self.score_half_life = float(score_half_life)
         self.num_features = check_positive_int(num_features, "num_features")
         root = seed_sequence(seed)
-        # each model gets a copy of the same sequence, so each spawns the same basis (spawning
-        # from one shared SeedSequence object would give every model a different one)
+        # each model gets a copy of the same sequence, so each spawns the same basis
         self.models = [RandomFeatureModel(dim, num_features=self.num_features, half_life=h,
-                                          seed=np.random.SeedSequence(
-                                              root.entropy, spawn_key=root.spawn_key,
-                                              n_children_spawned=root.n_children_spawned))
-                       for h in self.half_lives]
+                                          seed=copy_sequence(root)) for h in self.half_lives]
         self.scores = np.zeros(len(self.models))
         self.scored = 0  # batches whose correlation every model could be scored on
         self.active = 0

@@ -31,7 +31,7 @@ from pdts.errors import InputDataError, check_choice, check_positive_int
 from pdts.errors import check_real
 from pdts.risk_models._labels import merge_moments, winsorise
 from pdts.risk_models.base import RiskModel, check_batch, check_rows, standard_normal
-from pdts.seeding import SeedLike, numpy_rng, seed_sequence
+from pdts.seeding import SeedLike, copy_sequence, numpy_rng, seed_sequence
 
 FEATURES = ("linear", "rff")
 # columns of the per-item table: decayed weight, decayed squared weight, mean, sum of squared
@@ -105,9 +105,9 @@ class PerItemModel(RiskModel):
             from pdts.risk_models import make_risk_model
             if prior_model == self.name:
                 raise InputDataError(f"`prior_model` must be another model than {self.name!r}")
-            # the first child of `root`, computed without spawning from it, so that a caller's
-            # SeedSequence is left as it was (spawning mutates it)
-            child = np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, 0))
+            # the next child of `root`, spawned from a copy so that a caller's SeedSequence is
+            # left as it was
+            child = copy_sequence(root).spawn(1)[0]
             prior_model = make_risk_model(prior_model, dim, seed=child, **(prior_settings or {}))
         if prior_model is not None and not isinstance(prior_model, RiskModel):
             raise InputDataError(f"`prior_model` must be a RiskModel, a risk model's name or "
