@@ -6,7 +6,7 @@
 #                                       erm-search-cheap erm-search-long
 #                                       erm-search-report fixed-task task-range
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
-#                                       pusher-erm-wide ergo-erm
+#                                       pusher-erm-near pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
 #                                       lunar-zoo64 lunar-landable-n10 lunar-landable
 #                                       landable-report
@@ -140,6 +140,11 @@ PY
       # paper's 2e6), evaluation every 5e4 steps; about 95 min of one quiet core
       pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" --set total_steps=1000000 \
         --set eval_every_steps=50000 --tag pusher-1m --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-near)  # pusher-erm with gymnasium Pusher-v5's arm-to-puck reward term (weight 0.5,
+      # pdts/PusherDR-near-v0): the authors' reward gives the critic no signal until the puck
+      # moves (dr.md); the success criterion is unchanged. 1 seed, 3e5 steps
+      pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" \
+        --set env_id=pdts/PusherDR-near-v0 --tag pusher-near --out "$OUT/dr-erm-search" --resume ;;
     pusher-erm-wide)  # started 2026-12-18 14:40, unfinished: pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
       # authors' 256-256 networks at the same schedule, 1e6 steps: about 5.5 core-hours
       pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[256,256]' --set total_steps=1000000 \

@@ -33,6 +33,7 @@ EXPECTED = {
     "pdts/LunarLanderDR-authors-v0": (8, 2, 1000, [13.0], [5.0]),
     "pdts/LunarLanderDR-landable-v0": (8, 2, 1000, [13.0], [10.0]),
     "pdts/PusherDR-v0": (12, 3, 100, [0.01, 0.025], [0.005, 0.012]),
+    "pdts/PusherDR-near-v0": (12, 3, 100, [0.01, 0.025], [0.005, 0.012]),
     "pdts/ErgoReacherDR-v0": (
         10, 4, 100, [1.0] * 4 + [18.0] * 4, [0.3, 1.5, 0.2, 2.0, 3, 9, 15, 20]
     ),
@@ -76,6 +77,7 @@ def test_register_envs_is_idempotent_and_registers_all_ids():
     assert {env_id: gym.registry[env_id] for env_id in ENV_IDS} == specs
     assert gym.registry["pdts/LunarLanderDR-authors-v0"].kwargs == {"side_engine_power": 6.0}
     assert gym.registry["pdts/LunarLanderDR-landable-v0"].kwargs == {"task_low": 8.0}
+    assert gym.registry["pdts/PusherDR-near-v0"].kwargs == {"reward_near_weight": 0.5}
 
 
 def _python(code: str) -> subprocess.CompletedProcess:
@@ -435,6 +437,28 @@ def test_pusher_reward_uses_pre_step_distance():
     expected = -0.1 * float(np.sum(action.astype(np.float64) ** 2)) - pre_step_dist
     assert reward == pytest.approx(expected)
     assert info["goal_dist"] == pytest.approx(pre_step_dist)
+
+
+def test_pusher_near_reward_adds_the_weighted_pre_step_puck_fingertip_distance():
+    plain, near = make("pdts/PusherDR-v0"), make("pdts/PusherDR-near-v0")
+    actions = random_actions(plain, 30, seed=3)
+    obs_p, rew_p, infos_p = rollout(plain, actions, seed=4)
+    obs_n, rew_n, infos_n = rollout(near, actions, seed=4)
+    np.testing.assert_array_equal(obs_p, obs_n)  # the term changes the reward, not the physics
+    arm = np.array([info["arm_dist"] for info in infos_n[1:]])
+    assert arm.min() > 0.0
+    np.testing.assert_allclose(rew_n, rew_p - 0.5 * arm, rtol=0, atol=1e-12)
+    # pre-step: the first step's term is the reset observation's puck-fingertip distance
+    assert arm[0] == pytest.approx(np.linalg.norm(obs_n[0][8:10] - obs_n[0][6:8]))
+    assert [i["is_success"] for i in infos_p[1:]] == [i["is_success"] for i in infos_n[1:]]
+    copy_ = pickle.loads(pickle.dumps(near.unwrapped))  # SubprocVecEnv pickles the env
+    assert copy_.reward_near_weight == 0.5 and plain.unwrapped.reward_near_weight == 0.0
+
+
+@pytest.mark.parametrize("weight", [-0.1, float("nan"), float("inf")])
+def test_pusher_rejects_a_bad_reward_near_weight(weight):
+    with pytest.raises(ValueError, match="`reward_near_weight` must be a finite number >= 0"):
+        PusherDR(reward_near_weight=weight)
 
 
 def test_pusher_success_is_the_puck_on_the_goal_disc_after_the_step():

@@ -9,6 +9,8 @@
   whatever the policy does (`benchmarks/lunar_physics.py`, docs/results/dr.md); not the paper's.
 - `pdts/PusherDR-v0`: puck frictionloss in [0.004, 0.01] and damping in [0.01, 0.025], default
   (0.01, 0.025); obs 12, act 3; 100 steps.
+- `pdts/PusherDR-near-v0`: the same with gymnasium Pusher-v5's arm-to-puck reward term (weight
+  0.5 on the puck-fingertip distance), which the authors' reward lacks; not the paper's task.
 - `pdts/ErgoReacherDR-v0`: 4 servo force limits in [0.1, 2] N m, then 4 max joint velocities in
   [2, 20] rad/s, default (1, 1, 1, 1, 18, 18, 18, 18); obs 10, act 4; 100 steps.
 
@@ -40,6 +42,7 @@ ENV_IDS = (
     "pdts/LunarLanderDR-authors-v0",
     "pdts/LunarLanderDR-landable-v0",
     "pdts/PusherDR-v0",
+    "pdts/PusherDR-near-v0",
     "pdts/ErgoReacherDR-v0",
 )
 
@@ -54,6 +57,7 @@ _SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = (
     ("pdts/LunarLanderDR-landable-v0", "pdts.envs.lunar_lander:LunarLanderDR", 1000,
      {"task_low": LANDABLE_LOW}),
     ("pdts/PusherDR-v0", "pdts.envs.pusher:PusherDR", 100, {}),
+    ("pdts/PusherDR-near-v0", "pdts.envs.pusher:PusherDR", 100, {"reward_near_weight": 0.5}),
     ("pdts/ErgoReacherDR-v0", "pdts.envs.ergo_reacher:ErgoReacherDR", 100, {}),
 )
 

@@ -19,10 +19,14 @@ Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-p
 - Observation (12-d, float64): arm joint angles (3), arm joint velocities (3), fingertip xy (the
   paddle centre; the authors used the wrist body's position), puck xy, goal xy. World frame, base
   at the origin.
-- Reward: `-0.1 ||a||^2 - ||puck_xy - goal_xy||`, the distance measured BEFORE the physics step,
-  as in the authors' code (so a step's reward does not see the step's own push). The penalty uses
-  the action as passed (the physics clamps it to [-1, 1]). Never terminates; info also holds
-  `goal_dist` (puck-goal) and `arm_dist` (puck-fingertip), both pre-step.
+- Reward: `-0.1 ||a||^2 - ||puck_xy - goal_xy|| - reward_near_weight * ||puck_xy - tip_xy||`, the
+  distances measured BEFORE the physics step, as in the authors' code (so a step's reward does not
+  see the step's own push). The penalty uses the action as passed (the physics clamps it to
+  [-1, 1]). `reward_near_weight` is 0 in `pdts/PusherDR-v0` (the authors' reward, which has no
+  arm-to-puck term, so the critic learns only from steps where the puck moves) and 0.5 in
+  `pdts/PusherDR-near-v0` (gymnasium's Pusher-v5 weight on the same term; not the authors' task).
+  Never terminates; info also holds `goal_dist` (puck-goal) and `arm_dist` (puck-fingertip), both
+  pre-step.
 - Success (`info["is_success"]`, SB3's key; read at the episode's last step): the puck's centre
   lies on the goal disc (within its radius, 0.15 m, taken from the model) AFTER the step. The
   reward does not use it.
@@ -38,6 +42,8 @@ from typing import Any
 
 import mujoco
 import numpy as np
+
+from gymnasium.utils import EzPickle
 
 from pdts.envs._mujoco import RENDER_MODES, MujocoTaskEnv
 from pdts.spaces import Box
@@ -61,8 +67,18 @@ class PusherDR(MujocoTaskEnv):
     OBS_DIM = 12
     CAMERA = {"distance": 3.0, "lookat": np.array([0.6, -0.5, 0.0]), "elevation": -90.0}
 
-    def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480):
+    def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480,
+                 reward_near_weight: float = 0.0):
+        weight = float(reward_near_weight)
+        if not (np.isfinite(weight) and weight >= 0.0):
+            raise ValueError(
+                f"`reward_near_weight` must be a finite number >= 0; got {reward_near_weight!r}"
+            )
         super().__init__(render_mode=render_mode, width=width, height=height)
+        # the base recorded only its own arguments; pickled copies (SubprocVecEnv) need this one
+        EzPickle.__init__(self, render_mode=render_mode, width=width, height=height,
+                          reward_near_weight=weight)
+        self._near_weight = weight
         model = self.model
         arm, puck = ("shoulder", "elbow", "wrist"), ("obj_slidex", "obj_slidey")
         self._arm_qpos = np.array([model.joint(n).qposadr[0] for n in arm])
@@ -108,7 +124,7 @@ class PusherDR(MujocoTaskEnv):
         puck = self.data.qpos[self._puck_qpos]
         goal_dist = float(np.linalg.norm(puck - self._goal))
         arm_dist = float(np.linalg.norm(puck - self.data.site_xpos[self._tip_site, :2]))
-        reward = -0.1 * float(np.dot(action, action)) - goal_dist
+        reward = -0.1 * float(np.dot(action, action)) - goal_dist - self._near_weight * arm_dist
 
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
@@ -118,6 +134,11 @@ class PusherDR(MujocoTaskEnv):
         return self._get_obs(), reward, False, False, info
 
     # --- helpers ----------------------------------------------------------------------------
+    @property
+    def reward_near_weight(self) -> float:
+        """Weight of the pre-step puck-fingertip distance in the reward (0: the authors' reward)."""
+        return self._near_weight
+
     @property
     def goal_radius(self) -> float:
         """Radius of the goal disc (m): the puck is on the goal when its centre is this close."""
