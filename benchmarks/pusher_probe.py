@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+PUSHER_IDS = ("pdts/PusherDR-v0", "pdts/PusherDR-near-v0")
+
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -31,16 +33,17 @@ def main() -> None:
 
     import gymnasium as gym
 
-    import pdts.envs  # noqa: F401  (registers pdts/PusherDR-v0)
+    import pdts.envs  # noqa: F401  (registers the Pusher ids)
     from pdts.benchmarks.dr import load_policy
     from pdts.runs import RunDir
 
     run = RunDir(args.run)
     config = run.read_config()
-    if config.get("env_id") != "pdts/PusherDR-v0":
-        parser.error(f"run must be a Pusher DR run; got env_id {config.get('env_id')!r}")
+    env_id = config.get("env_id")
+    if env_id not in PUSHER_IDS:
+        parser.error(f"run must be a Pusher DR run ({', '.join(PUSHER_IDS)}); got env_id {env_id!r}")
     model = load_policy(run.path)
-    env = gym.make("pdts/PusherDR-v0")
+    env = gym.make(env_id)  # the run's own reward; the puck and goal distances are the same
     rows = []
     for episode in range(args.episodes):
         obs, _ = env.reset(seed=args.seed + episode)
