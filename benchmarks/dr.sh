@@ -6,8 +6,8 @@
 #                                       erm-search-cheap erm-search-long
 #                                       erm-search-report fixed-task task-range
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
-#                                       pusher-erm-near pusher-erm-n1 pusher-erm-wide
-#                                       ergo-erm
+#                                       pusher-erm-near pusher-erm-n1 pusher-erm-vel
+#                                       pusher-erm-wide ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
 #                                       lunar-zoo64 lunar-landable-n10 lunar-landable
 #                                       landable-report
@@ -154,6 +154,11 @@ PY
         --set td3.learning_starts=10000 --set td3.random_warmup_steps=10000 \
         --set total_steps=300000 --set eval_every_steps=25000 --set eval_episodes=1 \
         --tag pusher-n1 --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-vel)  # pusher-erm with the puck's velocity in the observation (pdts/PusherDR-vel-v0):
+      # a struck puck slides, and the authors' observation does not say where it will stop;
+      # the authors' reward. 1 seed, 3e5 steps
+      pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" \
+        --set env_id=pdts/PusherDR-vel-v0 --tag pusher-vel --out "$OUT/dr-erm-search" --resume ;;
     pusher-erm-wide)  # started 2026-12-18 14:40, unfinished: pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
       # authors' 256-256 networks at the same schedule, 1e6 steps: about 5.5 core-hours
       pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[256,256]' --set total_steps=1000000 \

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-PUSHER_IDS = ("pdts/PusherDR-v0", "pdts/PusherDR-near-v0")
+PUSHER_IDS = ("pdts/PusherDR-v0", "pdts/PusherDR-near-v0", "pdts/PusherDR-vel-v0")
 
 
 def main() -> None:

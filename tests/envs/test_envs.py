@@ -34,6 +34,7 @@ EXPECTED = {
     "pdts/LunarLanderDR-landable-v0": (8, 2, 1000, [13.0], [10.0]),
     "pdts/PusherDR-v0": (12, 3, 100, [0.01, 0.025], [0.005, 0.012]),
     "pdts/PusherDR-near-v0": (12, 3, 100, [0.01, 0.025], [0.005, 0.012]),
+    "pdts/PusherDR-vel-v0": (14, 3, 100, [0.01, 0.025], [0.005, 0.012]),
     "pdts/ErgoReacherDR-v0": (
         10, 4, 100, [1.0] * 4 + [18.0] * 4, [0.3, 1.5, 0.2, 2.0, 3, 9, 15, 20]
     ),
@@ -78,6 +79,7 @@ def test_register_envs_is_idempotent_and_registers_all_ids():
     assert gym.registry["pdts/LunarLanderDR-authors-v0"].kwargs == {"side_engine_power": 6.0}
     assert gym.registry["pdts/LunarLanderDR-landable-v0"].kwargs == {"task_low": 8.0}
     assert gym.registry["pdts/PusherDR-near-v0"].kwargs == {"reward_near_weight": 0.5}
+    assert gym.registry["pdts/PusherDR-vel-v0"].kwargs == {"observe_puck_velocity": True}
 
 
 def _python(code: str) -> subprocess.CompletedProcess:
@@ -453,6 +455,28 @@ def test_pusher_near_reward_adds_the_weighted_pre_step_puck_fingertip_distance()
     assert [i["is_success"] for i in infos_p[1:]] == [i["is_success"] for i in infos_n[1:]]
     copy_ = pickle.loads(pickle.dumps(near.unwrapped))  # SubprocVecEnv pickles the env
     assert copy_.reward_near_weight == 0.5 and plain.unwrapped.reward_near_weight == 0.0
+
+
+def test_pusher_vel_observes_the_puck_velocity_after_the_authors_observation(pusher_hit_seed):
+    plain, vel = make("pdts/PusherDR-v0"), make("pdts/PusherDR-vel-v0")
+    assert vel.observation_space.shape == (14,)
+    obs_p, rew_p, _ = rollout(plain, SWEEP, seed=pusher_hit_seed)
+    obs_v, rew_v, _ = rollout(vel, SWEEP, seed=pusher_hit_seed)
+    np.testing.assert_array_equal(obs_v[:, :12], obs_p)  # same physics, reward, first 12 entries
+    np.testing.assert_array_equal(rew_v, rew_p)
+    np.testing.assert_array_equal(obs_v[0, 12:], [0.0, 0.0])  # at rest after reset
+    # the last two entries are the puck's velocity: on a step without a blow (the velocity
+    # changes little) the puck moves by dt times it
+    dt, v = vel.unwrapped.dt, obs_v[:, 12:]
+    moved = obs_v[1:, 8:10] - obs_v[:-1, 8:10]
+    sliding = np.abs(v[1:] - v[:-1]).max(axis=1) < 0.05
+    assert np.abs(v).max() > 0.05 and sliding.sum() > 20  # the strike moves this puck
+    assert np.abs(moved[sliding]).max() > 5e-3
+    np.testing.assert_allclose(moved[sliding], dt * v[1:][sliding], atol=1e-3)
+    copy_ = pickle.loads(pickle.dumps(vel.unwrapped))
+    assert copy_.observation_space.shape == (14,)
+    with pytest.raises(TypeError, match="`observe_puck_velocity` must be a bool"):
+        PusherDR(observe_puck_velocity="yes")
 
 
 @pytest.mark.parametrize("weight", [-0.1, float("nan"), float("inf")])

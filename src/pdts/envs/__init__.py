@@ -11,6 +11,8 @@
   (0.01, 0.025); obs 12, act 3; 100 steps.
 - `pdts/PusherDR-near-v0`: the same with gymnasium Pusher-v5's arm-to-puck reward term (weight
   0.5 on the puck-fingertip distance), which the authors' reward lacks; not the paper's task.
+- `pdts/PusherDR-vel-v0`: the same task with the puck's velocity in the observation (obs 14);
+  not the authors' observation.
 - `pdts/ErgoReacherDR-v0`: 4 servo force limits in [0.1, 2] N m, then 4 max joint velocities in
   [2, 20] rad/s, default (1, 1, 1, 1, 18, 18, 18, 18); obs 10, act 4; 100 steps.
 
@@ -43,6 +45,7 @@ ENV_IDS = (
     "pdts/LunarLanderDR-landable-v0",
     "pdts/PusherDR-v0",
     "pdts/PusherDR-near-v0",
+    "pdts/PusherDR-vel-v0",
     "pdts/ErgoReacherDR-v0",
 )
 
@@ -58,6 +61,7 @@ _SPECS: tuple[tuple[str, str, int, dict[str, Any]], ...] = (
      {"task_low": LANDABLE_LOW}),
     ("pdts/PusherDR-v0", "pdts.envs.pusher:PusherDR", 100, {}),
     ("pdts/PusherDR-near-v0", "pdts.envs.pusher:PusherDR", 100, {"reward_near_weight": 0.5}),
+    ("pdts/PusherDR-vel-v0", "pdts.envs.pusher:PusherDR", 100, {"observe_puck_velocity": True}),
     ("pdts/ErgoReacherDR-v0", "pdts.envs.ergo_reacher:ErgoReacherDR", 100, {}),
 )
 

@@ -31,14 +31,15 @@ class MujocoTaskEnv(TaskConditionedEnv, MujocoEnv, EzPickle):
     OBS_DIM: ClassVar[int]
     CAMERA: ClassVar[dict[str, Any]]
 
-    def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480
-                 ) -> None:
+    def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480,
+                 obs_dim: int | None = None) -> None:
         EzPickle.__init__(self, render_mode=render_mode, width=width, height=height)
+        size = self.OBS_DIM if obs_dim is None else obs_dim  # a variant may observe more
         MujocoEnv.__init__(
             self,
             os.path.join(ASSETS, self.ASSET),
             self.FRAME_SKIP,
-            observation_space=spaces.Box(-np.inf, np.inf, shape=(self.OBS_DIM,), dtype=np.float64),
+            observation_space=spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64),
             render_mode=render_mode,
             width=width,
             height=height,

@@ -18,7 +18,9 @@ Stands in for the paper's `Pusher3DOFRandomized-v0` (active-domainrand, mujoco-p
   into motors with ctrlrange +-3, so +-1 N m is also what their agent applied.
 - Observation (12-d, float64): arm joint angles (3), arm joint velocities (3), fingertip xy (the
   paddle centre; the authors used the wrist body's position), puck xy, goal xy. World frame, base
-  at the origin.
+  at the origin. With `observe_puck_velocity=True` (`pdts/PusherDR-vel-v0`; not the authors'
+  observation) the puck's xy velocity follows (14-d): the puck slides once struck, and without
+  its velocity the observation does not say where it will stop.
 - Reward: `-0.1 ||a||^2 - ||puck_xy - goal_xy|| - reward_near_weight * ||puck_xy - tip_xy||`, the
   distances measured BEFORE the physics step, as in the authors' code (so a step's reward does not
   see the step's own push). The penalty uses the action as passed (the physics clamps it to
@@ -68,16 +70,22 @@ class PusherDR(MujocoTaskEnv):
     CAMERA = {"distance": 3.0, "lookat": np.array([0.6, -0.5, 0.0]), "elevation": -90.0}
 
     def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480,
-                 reward_near_weight: float = 0.0):
+                 reward_near_weight: float = 0.0, observe_puck_velocity: bool = False):
         weight = float(reward_near_weight)
         if not (np.isfinite(weight) and weight >= 0.0):
             raise ValueError(
                 f"`reward_near_weight` must be a finite number >= 0; got {reward_near_weight!r}"
             )
-        super().__init__(render_mode=render_mode, width=width, height=height)
-        # the base recorded only its own arguments; pickled copies (SubprocVecEnv) need this one
+        if not isinstance(observe_puck_velocity, (bool, np.bool_)):
+            raise TypeError(f"`observe_puck_velocity` must be a bool; got "
+                            f"{observe_puck_velocity!r}")
+        self._observe_velocity = bool(observe_puck_velocity)
+        super().__init__(render_mode=render_mode, width=width, height=height,
+                         obs_dim=self.OBS_DIM + 2 * self._observe_velocity)
+        # the base recorded only its own arguments; pickled copies (SubprocVecEnv) need these
         EzPickle.__init__(self, render_mode=render_mode, width=width, height=height,
-                          reward_near_weight=weight)
+                          reward_near_weight=weight,
+                          observe_puck_velocity=self._observe_velocity)
         self._near_weight = weight
         model = self.model
         arm, puck = ("shoulder", "elbow", "wrist"), ("obj_slidex", "obj_slidey")
@@ -158,10 +166,13 @@ class PusherDR(MujocoTaskEnv):
 
     def _get_obs(self) -> np.ndarray:
         data = self.data
-        return np.concatenate([
+        parts = [
             data.qpos[self._arm_qpos],
             data.qvel[self._arm_dof],
             data.site_xpos[self._tip_site, :2],
             data.qpos[self._puck_qpos],
             self._goal,
-        ])
+        ]
+        if self._observe_velocity:
+            parts.append(data.qvel[self._puck_dof])
+        return np.concatenate(parts)
