@@ -71,6 +71,32 @@ def test_different_evaluation_points_in_a_group_warn(tmp_path):
         write_report(tmp_path, plots=False)
 
 
+def _batched_run(root, seed, evals, batch_ends):
+    """A run whose iterations end at `batch_ends` (train records), evaluated at `evals`."""
+    records = [eval_record("test", it, 2.0, 3.0) for it in evals]
+    train = [{"iteration": it, "kind": "train"} for it in batch_ends]
+    write_run(root, "toy", "drm", seed, meta=LOSS_META, final=records[-1], evals=records,
+              train=train)
+
+
+def test_evaluations_late_by_less_than_a_batch_are_one_schedule(tmp_path):
+    # every 100 iterations, at the first batch boundary past the point: DRM's batches of
+    # episodes make runs of one schedule fire up to a batch late (here 0-40 past the point)
+    _batched_run(tmp_path, 0, [0, 104, 201], [0, 30, 60, 90, 104, 140, 175, 201])
+    _batched_run(tmp_path, 1, [0, 140, 230], [0, 50, 95, 140, 190, 230])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ReportWarning)
+        write_report(tmp_path, plots=False)
+
+
+def test_evaluations_of_two_schedules_warn_even_with_batch_boundaries(tmp_path):
+    # every 100 against every 150, both at each boundary of batches of 10 iterations
+    _batched_run(tmp_path, 0, [0, 100, 200], list(range(0, 201, 10)))
+    _batched_run(tmp_path, 1, [0, 150, 300], list(range(0, 301, 10)))
+    with pytest.warns(ReportWarning, match="evaluation 2 at iteration 100 to 150"):
+        write_report(tmp_path, plots=False)
+
+
 def test_report_on_a_directory_without_results_is_a_clear_error(tmp_path):
     with pytest.raises(pdts.InputDataError, match="must contain finished runs"):
         write_report(tmp_path)

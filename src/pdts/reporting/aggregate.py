@@ -352,21 +352,38 @@ def check_groups(groups: Groups) -> None:
 
 
 def _schedule_mismatch(runs: list[Run]) -> str | None:
-    schedules = [[r["iteration"] for r in run.metrics
-                  if r.get("kind") == "eval" and "iteration" in r] for run in runs]
-    schedules = [s for s in schedules if s]
-    if len(schedules) < 2:
+    windows = [w for w in map(_eval_windows, runs) if w[0].size]
+    if len(windows) < 2:
         return None
-    counts = sorted({len(s) for s in schedules})
+    counts = sorted({w[0].size for w in windows})
     if len(counts) > 1:
         return f"{counts[0]} to {counts[-1]} evaluations"
-    steps = np.array(schedules, dtype=float)
-    spacing = np.diff(steps.mean(0))
-    # RL evaluations fire a few steps past the schedule point; a tenth of the spacing tolerates
-    # that and still catches two different schedules
-    tolerance = 0.1 * float(np.min(spacing)) if spacing.size else 0.0
-    spread = steps.max(0) - steps.min(0)
-    if np.any(spread > tolerance):
-        k = int(np.argmax(spread))
-        return f"evaluation {k + 1} at iteration {steps[:, k].min():g} to {steps[:, k].max():g}"
+    # An evaluation runs at the first iteration boundary at or past its schedule point, so it
+    # stands for any point after the run's previous record up to its own iteration (an RL
+    # iteration is a batch of episodes: DRM's lag by up to a tenth of a 5e4-step spacing). The
+    # runs share a schedule where, at every evaluation, those windows overlap.
+    ends = np.array([w[0] for w in windows])
+    starts = np.array([w[1] for w in windows])
+    apart = starts.max(0) >= ends.min(0)
+    if np.any(apart):
+        k = int(np.argmax(apart))
+        return f"evaluation {k + 1} at iteration {ends[:, k].min():g} to {ends[:, k].max():g}"
     return None
+
+
+def _eval_windows(run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """(iteration of each evaluation, iteration of the run's last other record before it, or
+    -inf if none). A run with no other records does not show its boundaries: its evaluations
+    are taken to fire up to a tenth of their spacing past the point (at least half an
+    iteration, so that identical schedules always overlap)."""
+    evals = np.array([r["iteration"] for r in run.metrics
+                      if r.get("kind") == "eval" and "iteration" in r], dtype=float)
+    marks = np.unique([float(r["iteration"]) for r in run.metrics
+                       if r.get("kind") != "eval" and "iteration" in r])
+    if not marks.size:
+        spacing = np.diff(evals)
+        lag = max(0.1 * float(spacing.min()), 0.5) if spacing.size else 0.5
+        return evals, evals - lag
+    before = np.searchsorted(marks, evals) - 1  # the last record strictly before each one
+    starts = np.where(before >= 0, marks[np.maximum(before, 0)], -np.inf)
+    return evals, starts
