@@ -19,8 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-PUSHER_IDS = ("pdts/PusherDR-v0", "pdts/PusherDR-near-v0", "pdts/PusherDR-vel-v0")
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -33,15 +31,16 @@ def main() -> None:
 
     import gymnasium as gym
 
-    import pdts.envs  # noqa: F401  (registers the Pusher ids)
+    from pdts.envs import ENV_IDS  # importing registers the ids
     from pdts.benchmarks.dr import load_policy
     from pdts.runs import RunDir
 
     run = RunDir(args.run)
     config = run.read_config()
+    pusher_ids = [i for i in ENV_IDS if i.startswith("pdts/PusherDR")]  # the variants too
     env_id = config.get("env_id")
-    if env_id not in PUSHER_IDS:
-        parser.error(f"run must be a Pusher DR run ({', '.join(PUSHER_IDS)}); got env_id {env_id!r}")
+    if env_id not in pusher_ids:
+        parser.error(f"run must be a Pusher DR run ({', '.join(pusher_ids)}); got env_id {env_id!r}")
     model = load_policy(run.path)
     env = gym.make(env_id)  # the run's own reward; the puck and goal distances are the same
     rows = []

@@ -44,7 +44,6 @@ from typing import Any
 
 import mujoco
 import numpy as np
-
 from gymnasium.utils import EzPickle
 
 from pdts.envs._mujoco import RENDER_MODES, MujocoTaskEnv
@@ -71,7 +70,10 @@ class PusherDR(MujocoTaskEnv):
 
     def __init__(self, render_mode: str | None = None, width: int = 480, height: int = 480,
                  reward_near_weight: float = 0.0, observe_puck_velocity: bool = False):
-        weight = float(reward_near_weight)
+        try:
+            weight = float(reward_near_weight)
+        except (TypeError, ValueError):
+            weight = float("nan")  # reported below, with the value received
         if not (np.isfinite(weight) and weight >= 0.0):
             raise ValueError(
                 f"`reward_near_weight` must be a finite number >= 0; got {reward_near_weight!r}"

@@ -360,7 +360,7 @@ def _schedule_mismatch(runs: list[Run]) -> str | None:
         return f"{counts[0]} to {counts[-1]} evaluations"
     # An evaluation runs at the first iteration boundary at or past its schedule point, so it
     # stands for any point after the run's previous record up to its own iteration (an RL
-    # iteration is a batch of episodes: DRM's lag by up to a tenth of a 5e4-step spacing). The
+    # iteration is a batch of episodes: DRM's lag by up to a fifth of a 5e4-step spacing). The
     # runs share a schedule where, at every evaluation, those windows overlap.
     ends = np.array([w[0] for w in windows])
     starts = np.array([w[1] for w in windows])
