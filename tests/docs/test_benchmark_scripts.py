@@ -182,3 +182,22 @@ def test_risk_replay_feeds_a_run_s_recorded_batches_to_fresh_samplers(tmp_path, 
     (tmp_path / "erm" / "seed0" / "result.json").unlink()  # as if still running
     assert replay.main([str(tmp_path)]) == 2
     assert replay.main([str(tmp_path), "--unfinished", "--rebatch", "8"]) == 0
+
+
+def test_landscape_trace_counts_the_evaluations_at_each_mark():
+    args = [sys.executable, str(ROOT / "landscape_trace.py"), "cliff", "--batch-size", "8",
+            "--budget", "5", "--quantile", "0.03"]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split("|")[1:-1] for line in proc.stdout.splitlines()
+            if re.match(r"^\| \d", line)]
+    assert [(int(r[0]), int(r[1])) for r in rows] == [(1, 8), (2, 16), (4, 32), (5, 40)]
+    hard = [int(r[2]) for r in rows]
+    assert hard == sorted(hard) and hard[-1] <= 40  # a running count
+    assert rows[0][3].strip().startswith("[")  # PDTS's random-feature model has a kernel
+    erm = subprocess.run(args + ["--method", "erm"], capture_output=True, text=True,
+                         timeout=300, check=False)
+    assert erm.returncode == 0 and "| 5 | 40 |" in erm.stdout and "| - | - | - | - |" in erm.stdout
+    bad = subprocess.run(args[:-1] + ["1.5"], capture_output=True, text=True, timeout=120,
+                         check=False)
+    assert bad.returncode == 2 and "--quantile must be in (0, 1); got 1.5" in bad.stderr
