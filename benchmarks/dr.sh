@@ -7,7 +7,7 @@
 #                                       erm-search-report fixed-task task-range
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-near pusher-erm-n1 pusher-erm-vel
-#                                       pusher-erm-wide ergo-erm
+#                                       pusher-erm-wide pusher-erm-mid ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
 #                                       lunar-zoo64 lunar-landable-n10 lunar-landable
 #                                       landable-report
@@ -159,10 +159,15 @@ PY
       # the authors' reward. 1 seed, 3e5 steps
       pdts grid pusher "${SEARCH[@]}" --set "td3.net_arch=$LEARN_NET" \
         --set env_id=pdts/PusherDR-vel-v0 --tag pusher-vel --out "$OUT/dr-erm-search" --resume ;;
-    pusher-erm-wide)  # started 2026-12-18 14:40, unfinished: pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
+    pusher-erm-wide)  # pusher-erm-long stayed flat to 5.5e5 steps at 64-64 (dr.md); the
       # authors' 256-256 networks at the same schedule, 1e6 steps: about 5.5 core-hours
       pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[256,256]' --set total_steps=1000000 \
         --set eval_every_steps=50000 --tag pusher-256-1m --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-mid)  # between pusher-erm (64-64, flat at 0.1-0.2 success) and pusher-erm-wide
+      # (256-256): 128-128 networks at the same schedule, 1e6 steps, about half pusher-erm-wide's
+      # cost per update
+      pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --set total_steps=1000000 \
+        --set eval_every_steps=50000 --tag pusher-128-1m --out "$OUT/dr-erm-search" --resume ;;
     lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 10.5 CPU h (dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
