@@ -314,7 +314,48 @@ def test_bad_inputs_raise(call):
     {"noise_floor": -0.1}, {"clip": 0}, {"prior_model": 3}, {"weight_prior_std": np.nan},
     {"prior_model": "per_item"}, {"prior_settings": {"num_features": 8}},
     {"prior_model": "random_features", "prior_settings": [8]},
+    {"item_decay": 1.5}, {"item_decay": -0.1}, {"item_decay": np.nan},
 ])
 def test_bad_settings_raise(settings):
     with pytest.raises(InputDataError):
         PerItemModel(4, **settings)
+
+
+def test_a_bad_item_decay_is_named_with_its_range():
+    with pytest.raises(InputDataError, match=r"item_decay.*\[0, 1\].*1\.5"):
+        PerItemModel(4, item_decay=1.5)
+
+
+@pytest.mark.parametrize("item_decay", [1.0, 0.5, 0.0])
+def test_an_items_later_evaluations_count_more_with_item_decay(item_decay):
+    """A and B are mirror images (features and data): A evaluated 1 then 0, B 0 then 1. With
+    item_decay 1 repeats are averaged and the two posteriors agree; below 1 the later evaluation
+    weighs more, so A ends below B; at 0 an item's own mean is its latest evaluation alone."""
+    rows = np.array([[1.0, 0.0], [0.0, 1.0]])
+    model = PerItemModel(2, half_life=1e12, item_decay=item_decay)
+    gen = torch.Generator().manual_seed(0)
+    model.update(rows, [1.0, 0.0], gen)
+    model.update(rows, [0.0, 1.0], gen)
+    mean, std = model.predict(rows, gen)
+    if item_decay == 1.0:
+        assert mean[0] == pytest.approx(mean[1], abs=1e-9)
+    else:
+        assert mean[0] < mean[1]
+    assert std[0] == pytest.approx(std[1], abs=1e-9)
+    own = model._stats[[model._index[r.tobytes()] for r in rows], 2]  # reference-scaled means
+    if item_decay == 0.0:
+        np.testing.assert_allclose(own, model._winsorise((np.array([0.0, 1.0]) - model._ref[0])
+                                                         / model._ref[1]))
+
+
+def test_item_decay_is_a_setting_that_state_round_trips():
+    features, truth, _ = _pool(n=300)
+    model = PerItemModel(4, item_decay=0.25)
+    gen = _train(model, features, truth, 5)
+    assert model.settings()["item_decay"] == 0.25
+    other = PerItemModel(4, item_decay=0.25)
+    other.load_state_dict(model.state_dict())
+    g1, g2 = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
+    assert torch.equal(model.sample(features[:50], 2, g1), other.sample(features[:50], 2, g2))
+    with pytest.raises(InputDataError, match="settings"):
+        PerItemModel(4, item_decay=1.0).load_state_dict(model.state_dict())

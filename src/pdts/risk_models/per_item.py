@@ -13,6 +13,10 @@ In standardised risk units,
 (what features do not explain) is the running squared error of the prior's predictions on new
 batches, minus `sigma^2`. Every statistic forgets with a half-life counted in evaluations: the
 learner improves on tasks it trains on, so an old risk says less about an item's risk today.
+An item's own earlier evaluations also count `item_decay` times less each time it is evaluated
+again: in a training loop every evaluated item is then trained on, so its earlier risks describe
+a task the learner has since improved on, and an item picked again and again must not keep the
+high mean of its first evaluations.
 An item is identified by the bytes of its feature row; its statistics (weight, squared-weight,
 mean, sum of squared deviations, last-seen counter) decay lazily when next touched, so an update
 costs O(batch) and memory grows with the items seen, never with the pool.
@@ -50,6 +54,11 @@ class PerItemModel(RiskModel):
         half_life: evaluations after which an observation counts half (default 1000: about 60
             updates of a batch of 16; long enough for the feature prior to see hundreds of
             evaluations, short enough to follow a learner whose risks halve in that time).
+        item_decay: when an item is evaluated again, its earlier evaluations' weight is
+            multiplied by this (in [0, 1]; 1: repeats are averaged, only `half_life` forgets;
+            0: an item's latest evaluation alone is its own estimate). Default 0.5: on the
+            landscape suite's `items` family (per-item learning) -29.3 % against ERM at 200
+            updates instead of -12.8 % with 1 (docs/results/landscapes.md).
         features: "linear" (the raw row plus a constant; works with no tuning) or "rff"
             (`num_features` random Fourier features of width `lengthscale`, plus a constant;
             scoring costs `n x num_features` cosines, so seconds for a million rows).
@@ -75,7 +84,8 @@ class PerItemModel(RiskModel):
     name = "per_item"
 
     def __init__(
-        self, dim: int, *, half_life: float = 1000.0, features: str = "linear",
+        self, dim: int, *, half_life: float = 1000.0, item_decay: float = 0.5,
+        features: str = "linear",
         num_features: int = 64, lengthscale: float = 0.25, weight_prior_std: float = 1.0,
         noise_prior: float = 0.5, noise_floor: float = 0.05, residual_floor: float = 0.05,
         clip: float = 5.0, prior_model: RiskModel | str | None = None,
@@ -83,6 +93,7 @@ class PerItemModel(RiskModel):
     ) -> None:
         super().__init__(check_positive_int(dim, "dim"))
         self.half_life = check_real(half_life, "half_life", low=0, low_open=True)
+        self.item_decay = check_real(item_decay, "item_decay", low=0, high=1)
         self.features = check_choice(features, "features", FEATURES)
         self.num_features = check_positive_int(num_features, "num_features")
         self.lengthscale = check_real(lengthscale, "lengthscale", low=0, low_open=True)
@@ -140,7 +151,8 @@ class PerItemModel(RiskModel):
     def settings(self) -> dict[str, Any]:
         prior = None if self.prior_model is None else {
             "name": self.prior_model.name, "settings": self.prior_model.settings()}
-        return {"half_life": self.half_life, "features": self.features,
+        return {"half_life": self.half_life, "item_decay": self.item_decay,
+                "features": self.features,
                 "num_features": self.num_features, "lengthscale": self.lengthscale,
                 "weight_prior_std": self.weight_prior_std, "noise_prior": self.noise_prior,
                 "noise_floor": self.noise_floor, "residual_floor": self.residual_floor,
@@ -359,6 +371,8 @@ class PerItemModel(RiskModel):
             w, w2, m2 = w * f, w2 * f * f, m2 * f
             # the pooled totals already decayed this item's old share to `now`: swap it out
             old_m2, old_dof = m2, (w - w2 / w if w > 0 else 0.0)
+            d = self.item_decay
+            w, w2, m2 = w * d, w2 * d * d, m2 * d
             w += 1.0
             delta = value - mean
             mean += delta / w
