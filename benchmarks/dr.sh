@@ -7,7 +7,8 @@
 #                                       erm-search-report fixed-task task-range
 #                                       pusher-erm pusher-erm-noise pusher-erm-long
 #                                       pusher-erm-near pusher-erm-n1 pusher-erm-vel
-#                                       pusher-erm-wide pusher-erm-mid ergo-erm
+#                                       pusher-erm-wide pusher-erm-mid pusher-erm-authors
+#                                       pusher-erm-mid-lr ergo-erm
 #                                       lunar-learn pusher-learn ergo-learn ergo-learn-defaults
 #                                       lunar-zoo64 lunar-landable-n10 lunar-landable
 #                                       landable-report
@@ -168,6 +169,15 @@ PY
       # cost per update
       pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --set total_steps=1000000 \
         --set eval_every_steps=50000 --tag pusher-128-1m --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-authors)  # pusher-erm-wide at the authors' Adam rate 3e-4 (LEARN's 1e-3 may be too
+      # large for 256-256 networks): their TD3 networks and rate at one update per transition,
+      # 10 envs; 1 seed, 3e5 steps, about 85 min of one core
+      pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[256,256]' --set td3.learning_rate=0.0003 \
+        --tag pusher-256-lr3e-4 --out "$OUT/dr-erm-search" --resume ;;
+    pusher-erm-mid-lr)  # pusher-erm-mid (128-128) at the authors' Adam rate 3e-4; 1 seed, 3e5
+      # steps, about 40 min of one core
+      pdts grid pusher "${SEARCH[@]}" --set 'td3.net_arch=[128,128]' --set td3.learning_rate=0.0003 \
+        --tag pusher-128-lr3e-4 --out "$OUT/dr-erm-search" --resume ;;
     lunar-learn)  # 25 runs x 3e5 steps, OOD sweep after training: about 10.5 CPU h (dr.md)
       pdts grid lunarlander "${PRESET[@]}" --methods erm drm gdrm mpts pdts --seeds "${LEARN_SEEDS[@]}" \
         "${LEARN[@]}" --set "td3.net_arch=$LEARN_NET" --set "total_steps=$LUNAR_LEARN_STEPS" \
