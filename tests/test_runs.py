@@ -7,6 +7,8 @@ import stat
 import subprocess
 import sys
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -126,6 +128,41 @@ def test_the_lock_dies_with_a_killed_writer(tmp_path):
         proc.wait()
     with RunDir(tmp_path / "r") as run:
         assert run.start({"a": 1}, resume=True) is None
+
+
+def test_writer_pid_names_the_live_writer_and_no_one_else(tmp_path, monkeypatch):
+    run = RunDir(tmp_path / "r")
+    assert run.writer_pid() is None  # no folder yet
+    code = ("import sys, time; from pdts.runs import RunDir; "
+            "run = RunDir(sys.argv[1]); run.start({'a': 1}, resume=False); print('locked', flush=True); "
+            "time.sleep(60)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(run.path)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "locked"
+        assert run.writer_pid() == proc.pid
+        # the probe takes no lock: a writer can still be refused only by the real one
+        with pytest.raises(RunLockedError, match=rf"pid {proc.pid}\)"):
+            RunDir(run.path).start({"a": 1}, resume=True)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert run.writer_pid() is None  # the lock file and its pid stay; the lock died
+    with RunDir(run.path) as mine:
+        mine.start({"a": 1}, resume=True)
+        assert RunDir(run.path).writer_pid() == os.getpid()
+        # without the kernel's lock table, the lock file's pid if that process lives
+        real = Path.read_text
+
+        def no_proc_locks(path, *args, **kwargs):
+            if str(path) == "/proc/locks":
+                raise FileNotFoundError(path)
+            return real(path, *args, **kwargs)
+
+        monkeypatch.setattr(Path, "read_text", no_proc_locks)
+        assert RunDir(run.path).writer_pid() == os.getpid()
+    (run.path / ".lock").write_text(f"{proc.pid}\n")  # a dead writer's pid
+    assert run.writer_pid() is None
 
 
 def test_checkpoint_is_refused_for_another_config_even_without_config_json(tmp_path):

@@ -215,6 +215,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_status(args: argparse.Namespace) -> int:
+    from pdts.reporting.status import collect, render
+
+    print(render(args.dir, collect(args.dir), curves=args.curves))
+    return 0
+
+
 def cmd_export(args: argparse.Namespace) -> int:
     from pdts.runs import export_runs
 
@@ -300,6 +307,14 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--reference", default="erm",
                         help="label the paired-by-seed differences are taken against")
     report.set_defaults(func=cmd_report)
+
+    status = sub.add_parser("status", formatter_class=_Formatter,
+                            help="where each run stands, finished or not: running, stopped, "
+                                 "progress, latest evaluation")
+    status.add_argument("dir", help="directory containing run directories (searched recursively)")
+    status.add_argument("--curves", action="store_true",
+                        help="also every run's evaluations, one table per run")
+    status.set_defaults(func=cmd_status)
 
     export = sub.add_parser("export", formatter_class=_Formatter,
                             help="copy finished runs' result files (no checkpoints) elsewhere")

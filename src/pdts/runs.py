@@ -202,6 +202,38 @@ class RunDir:
     def started(self) -> bool:
         return self.config_path.exists()
 
+    def writer_pid(self) -> int | None:
+        """The pid of the live process that holds this folder's lock (writing it now), or None.
+
+        Read from the kernel's table of `flock` locks (`/proc/locks`), never by taking the lock,
+        so that a probe cannot make a writer starting that instant fail; it sees writers on
+        this machine only. Where there is no such table, the pid in the lock file is reported
+        if that process is alive (it may be another process that reused a dead writer's pid).
+        """
+        try:
+            stat = self.lock_path.stat()
+        except OSError:
+            return None
+        try:
+            table = Path("/proc/locks").read_text()
+        except OSError:
+            return self._pid_in_lock_file()
+        device = f"{os.major(stat.st_dev):02x}:{os.minor(stat.st_dev):02x}:{stat.st_ino}"
+        for line in table.splitlines():
+            fields = line.split()
+            # "1: FLOCK  ADVISORY  WRITE 4242 00:2f:123 0 EOF"; "->" marks a waiter
+            if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == device:
+                return int(fields[4])
+        return None
+
+    def _pid_in_lock_file(self) -> int | None:
+        try:
+            pid = int(self.lock_path.read_text().strip())
+            os.kill(pid, 0)
+        except (OSError, ValueError):
+            return None
+        return pid
+
     # ---------------------------------------------------------------- the writer's lock
     def acquire(self) -> None:
         """Become this folder's only writer (creating it), or raise naming the current one.

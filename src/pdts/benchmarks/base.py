@@ -93,6 +93,9 @@ class Benchmark(ABC):
                          "help": f"setting of the {method!r} sampler"})
         return rows
 
+    # The config key of a run's budget, the length of its schedule in `budget_unit`s
+    # (`pdts status` reads it off a stored config to say how far an unfinished run has got)
+    budget_field: str = "iterations"
     # The config key of the budget, for benchmarks whose stored runs can be lengthened
     # (`pdts grid --extend`); None: they cannot. A benchmark sets it only once
     # `budget_derived` names everything it resolves from the budget.

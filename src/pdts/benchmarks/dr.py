@@ -164,7 +164,7 @@ class DRBenchmark(Benchmark):
             "sampler": sampler,
         }
 
-    budget_key = "total_steps"
+    budget_key = budget_field = "total_steps"
     budget_relative = ("warmup_fraction", "td3.buffer_size")
 
     def budget_derived(self, config: RunConfig) -> dict[str, Any]:

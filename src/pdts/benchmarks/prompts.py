@@ -57,6 +57,7 @@ class PromptsConfig(RunConfig):
 class PromptsBenchmark(Benchmark):
     name = "prompts-v0"
     config_class = PromptsConfig
+    budget_field = "rollouts"
 
     def methods(self) -> list[str]:
         return available_samplers() + available_success_samplers()
