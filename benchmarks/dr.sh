@@ -25,7 +25,7 @@ BUDGET=(--set total_steps=300000 --set eval_every_steps=100000 --set eval_episod
 # the rest of TD3 as above; one schedule for every method. `LEARN_NET` is provisional: the cheapest
 # width measured (64-64 did not land in 3e5 steps, docs/results/dr.md; set it to the first
 # erm-search-next candidate that does); the budgets are environment steps per run.
-LEARN=(--set td3.gradient_steps=10 --set td3.learning_rate=0.001)
+LEARN=(--set td3.gradient_steps=10 --set "td3.learning_rate=${LEARN_LR:-0.001}")  # the authors': LEARN_LR=0.0003
 LEARN_NET=${LEARN_NET:-[64,64]}
 LUNAR_LEARN_STEPS=${LUNAR_LEARN_STEPS:-300000}
 PUSHER_LEARN_STEPS=${PUSHER_LEARN_STEPS:-300000}
