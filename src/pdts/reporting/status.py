@@ -7,7 +7,6 @@ and what its latest evaluation says. Read-only: nothing is locked or written.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,8 +45,8 @@ def _records(run: RunDir) -> list[dict[str, Any]]:
 def _budget(run: RunDir, config: dict[str, Any]) -> int | None:
     if run.finished:
         try:
-            return int(json.loads(run.result_path.read_text())["budget"])
-        except (OSError, ValueError, KeyError, TypeError):
+            return int(run.read_result()["budget"])
+        except (PDTSError, KeyError, TypeError, ValueError):
             pass
     from pdts.benchmarks.registry import get_benchmark
 
@@ -63,9 +62,9 @@ def run_status(path: str | Path) -> RunStatus:
     run = RunDir(path)
     pid = run.writer_pid()
     try:
-        config = json.loads(run.config_path.read_text())
+        config = run.read_config()
         records = _records(run)
-    except (OSError, ValueError, PDTSError):
+    except PDTSError:  # RunDir's readers name the file: missing, unreadable or not JSON
         # one damaged run must not hide the others; `pdts report` names what is wrong with it
         return RunStatus(run.path, "damaged", pid, None, None)
     state = "finished" if run.finished else ("running" if pid is not None else "stopped")
@@ -93,6 +92,10 @@ def _number(value: Any) -> str:
     return f"{value:.4g}" if abs(value) < 1e5 else f"{value:.3e}"
 
 
+def _name(root: Path, status: RunStatus) -> str:
+    return str(status.path.relative_to(root)) if status.path != root else status.path.name
+
+
 def _count(value: Any) -> str:
     return str(value) if isinstance(value, int) and not isinstance(value, bool) else "-"
 
@@ -111,7 +114,7 @@ def render(root: str | Path, statuses: list[RunStatus], *, curves: bool = False,
             *(f"{split} {c}" for c in columns), "pearson"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for s in statuses:
-        name = str(s.path.relative_to(root)) if s.path != root else s.path.name
+        name = _name(root, s)
         state = f"running (pid {s.pid})" if s.state == "running" else s.state
         if s.iteration is None:
             progress = "not started"
@@ -132,7 +135,7 @@ def render(root: str | Path, statuses: list[RunStatus], *, curves: bool = False,
     lines += ["", summary]
     if curves:
         for s in statuses:
-            name = str(s.path.relative_to(root)) if s.path != root else s.path.name
+            name = _name(root, s)
             cols = _columns(s.evals, split)
             lines += ["", f"### {name}", "", "| iteration | " + " | ".join(
                 f"{split} {c}" for c in cols) + " |", "|---|" + "---|" * len(cols)]
