@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from pdts.risk_models._kernel import Hyper, fit_hyper, neg_log_posterior
+from pdts.risk_models._kernel import (
+    MIN_NOISE, Hyper, _objective_grad, fit_hyper, neg_log_posterior,
+)
 from pdts.risk_models.random_features import RandomFeatureModel
 
 
@@ -49,6 +51,30 @@ def test_fit_hyper_lowers_the_objective_and_finds_the_relevant_input(dim):
     assert neg_log_posterior(x, y, fitted) < neg_log_posterior(x, y, start) - 0.1
     assert fitted.lengthscale[0] < 0.5 * fitted.lengthscale[1:].min()
     assert fitted.noise < 0.05
+
+
+@pytest.mark.parametrize("dim", [1, 3, 8])
+def test_the_refit_gradient_is_the_objective_s_derivative(dim):
+    rng = np.random.default_rng(dim)
+    n = 40
+    x = rng.random((n, dim))
+    y = np.sin(4.0 * x[:, 0]) + 0.2 * rng.normal(size=n)
+    y = (y - y.mean()) / y.std()
+    scale = 1.0 + 3.0 * rng.random(n)  # recency-weighted noise
+    theta = np.log(np.concatenate([0.2 + rng.random(dim), [1.3, 0.08]]))
+
+    def objective(t):
+        values = np.exp(t)
+        hyper = Hyper(values[:dim], float(values[dim]), float(values[dim + 1]) + MIN_NOISE)
+        return neg_log_posterior(x, y, hyper, noise_scale=scale)
+
+    cols = np.ascontiguousarray(x.T)
+    diff2 = ((cols[:, :, None] - cols[:, None, :]) ** 2).reshape(dim, n * n)
+    grad = _objective_grad(theta, diff2, y, scale, np.empty((n, n)))
+    h = 1e-6
+    numeric = [(objective(theta + h * e) - objective(theta - h * e)) / (2 * h)
+               for e in np.eye(dim + 2)]
+    np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-8)
 
 
 def test_fit_hyper_weights_old_points_as_noisier():

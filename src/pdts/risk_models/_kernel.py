@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from scipy.linalg import cho_factor, cho_solve
 
-from pdts.risk_models._linalg import solve_cholesky, try_cholesky
+from pdts.risk_models._linalg import inverse_from_cholesky, solve_cholesky, try_cholesky
 
 # priors (log scale): lengthscale ~ LN(log 0.3, 1); noise var ~ LN(log 0.05, 2);
 # output scale ~ LN(0, 1). Wide enough that the data decide, firm enough for 10 points.
@@ -54,45 +54,71 @@ def rbf(a: np.ndarray, b: np.ndarray, hyper: Hyper) -> np.ndarray:
     return hyper.outputscale * np.exp(-0.5 * np.maximum(sq, 0.0))
 
 
+def _prior(dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Centres and spreads of the log-parameters' priors: `dim` lengthscales, scale, noise."""
+    centre = np.array([_PRIOR["lengthscale"][0]] * dim + [_PRIOR["outputscale"][0],
+                                                          _PRIOR["noise"][0]])
+    spread = np.array([_PRIOR["lengthscale"][1]] * dim + [_PRIOR["outputscale"][1],
+                                                          _PRIOR["noise"][1]])
+    return centre, spread
+
+
+def _objective_grad(theta: np.ndarray, diff2: np.ndarray, y: np.ndarray, scale: np.ndarray,
+                    base: np.ndarray) -> np.ndarray | None:
+    """Gradient of `neg_log_posterior` in the log-parameters `theta`, or None where the kernel
+    matrix is not positive definite.
+
+    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2`. `diff2` holds the squared
+    differences one `n^2` row per input, so the kernel's exponent and each lengthscale's trace
+    are one matrix-vector product each, and `K^-1` comes from `potri`: 2.3x faster than an
+    `n x n x d` array reduced over its short last axis and an inverse by two triangular solves
+    (docs/benchmarks.md, fourteenth session); the two round differently, by about 1e-15 of the
+    fitted values. `base` is an `n x n` buffer.
+    """
+    d, n = len(theta) - 2, len(y)
+    ls, outputscale, noise = np.exp(theta[:d]), math.exp(theta[d]), math.exp(theta[d + 1])
+    np.dot(-0.5 / ls**2, diff2, out=base.reshape(n * n))
+    np.exp(base, out=base)
+    base *= outputscale
+    k = base.copy()
+    k[np.diag_indices(n)] += noise * scale + MIN_NOISE
+    chol = try_cholesky(k)
+    if chol is None:
+        return None
+    alpha = solve_cholesky(chol, y)
+    w = inverse_from_cholesky(chol)
+    w -= np.outer(alpha, alpha)
+    wb = w * base
+    grad = np.empty_like(theta)
+    grad[:d] = (0.5 / ls**2) * (diff2 @ wb.reshape(n * n))  # dK/dlog ls_k = K * diff2_k / ls_k^2
+    grad[d] = 0.5 * wb.sum()
+    grad[d + 1] = 0.5 * float(np.diag(w) @ (noise * scale))
+    centre, spread = _prior(d)
+    return grad / n + (theta - centre) / spread**2 / n
+
+
 def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.ndarray | None = None,
               steps: int = 30, lr: float = 0.1) -> Hyper:
     """MAP hyperparameters for standardised `y` at `x`, warm-started from `start`.
 
     `noise_scale` (per point, >= 1) inflates the noise of older points (recency weighting).
-    Adam on log-parameters with the closed-form gradient
-    `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2` (NumPy/SciPy: torch's CPU
-    Cholesky and its backward are ~30x slower at this size).
+    Adam on log-parameters with the closed-form gradient (`_objective_grad`; NumPy/SciPy:
+    torch's CPU Cholesky and its backward are ~30x slower at this size).
     """
     n, d = x.shape
     scale = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=np.float64)
     theta = np.array([*np.log(start.lengthscale), math.log(start.outputscale),
                       math.log(max(start.noise, MIN_NOISE))])
-    centre = np.array([_PRIOR["lengthscale"][0]] * d + [_PRIOR["outputscale"][0],
-                                                        _PRIOR["noise"][0]])
-    spread = np.array([_PRIOR["lengthscale"][1]] * d + [_PRIOR["outputscale"][1],
-                                                        _PRIOR["noise"][1]])
-    diff2 = (x[:, None, :] - x[None, :, :]) ** 2  # n x n x d
+    cols = np.ascontiguousarray(x.T)
+    diff2 = ((cols[:, :, None] - cols[:, None, :]) ** 2).reshape(d, n * n)
     low = np.array([math.log(0.01)] * d + [math.log(1e-3)] * 2)
     high = np.array([math.log(10.0)] * d + [math.log(1e2)] * 2)
     m1, m2 = np.zeros_like(theta), np.zeros_like(theta)
-    eye = np.eye(n)
+    base = np.empty((n, n))
     for step in range(1, steps + 1):
-        ls, outputscale, noise = np.exp(theta[:d]), math.exp(theta[d]), math.exp(theta[d + 1])
-        scaled = diff2 / ls**2  # n x n x d
-        base = outputscale * np.exp(-0.5 * scaled.sum(-1))
-        k = base.copy()
-        k[np.diag_indices(n)] += noise * scale + MIN_NOISE
-        chol = try_cholesky(k)
-        if chol is None:
+        grad = _objective_grad(theta, diff2, y, scale, base)
+        if grad is None:
             break
-        alpha = solve_cholesky(chol, y)
-        w = solve_cholesky(chol, eye) - np.outer(alpha, alpha)
-        grad = np.empty_like(theta)
-        wb = w * base
-        grad[:d] = 0.5 * np.einsum("ij,ijk->k", wb, scaled)  # dK/dlog ls_k = base * scaled_k
-        grad[d] = 0.5 * wb.sum()
-        grad[d + 1] = 0.5 * float(np.diag(w) @ (noise * scale))
-        grad = grad / n + (theta - centre) / spread**2 / n
         m1 = 0.9 * m1 + 0.1 * grad
         m2 = 0.999 * m2 + 0.001 * grad * grad
         theta = theta - lr * (m1 / (1 - 0.9**step)) / (np.sqrt(m2 / (1 - 0.999**step)) + 1e-8)
@@ -101,19 +127,18 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
     return Hyper(values[:d].copy(), float(values[d]), float(values[d + 1]) + MIN_NOISE)
 
 
-def neg_log_posterior(x: np.ndarray, y: np.ndarray, hyper: Hyper) -> float:
+def neg_log_posterior(x: np.ndarray, y: np.ndarray, hyper: Hyper,
+                      noise_scale: np.ndarray | None = None) -> float:
     """The objective `fit_hyper` minimises (per point), for tests and diagnostics."""
     n, d = x.shape
+    scale = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=np.float64)
     k = rbf(x, x, hyper)
-    k[np.diag_indices(n)] += (hyper.noise - MIN_NOISE) + MIN_NOISE
+    k[np.diag_indices(n)] += (hyper.noise - MIN_NOISE) * scale + MIN_NOISE
     factor = cho_factor(k, lower=True, check_finite=False)
     nll = 0.5 * y @ cho_solve(factor, y) + np.log(np.diag(factor[0])).sum()
     theta = np.array([*np.log(hyper.lengthscale), math.log(hyper.outputscale),
                       math.log(hyper.noise - MIN_NOISE)])
-    centre = np.array([_PRIOR["lengthscale"][0]] * d + [_PRIOR["outputscale"][0],
-                                                        _PRIOR["noise"][0]])
-    spread = np.array([_PRIOR["lengthscale"][1]] * d + [_PRIOR["outputscale"][1],
-                                                        _PRIOR["noise"][1]])
+    centre, spread = _prior(d)
     return float((nll + 0.5 * (((theta - centre) / spread) ** 2).sum()) / n)
 
 

@@ -1,8 +1,9 @@
 """Cholesky factor and solves shared by the kernel fit, the GP and the random-feature model.
 
-LAPACK's `potrf` / `potrs` / `trtrs` directly: the routines `scipy.linalg.cholesky`,
-`cho_solve` and `solve_triangular` call, so the results are bit-identical to theirs, without
-the wrappers' per-call checks (a fifth of a 128 x 128 factorisation, paid every sampler step).
+LAPACK's `potrf` / `potrs` / `trtrs` / `potri` directly: the first three are the routines
+`scipy.linalg.cholesky`, `cho_solve` and `solve_triangular` call, so the results are bit-identical
+to theirs, without the wrappers' per-call checks (a fifth of a 128 x 128 factorisation, paid every
+sampler step); scipy has no wrapper for the fourth (an inverse from a Cholesky factor).
 """
 
 from __future__ import annotations
@@ -40,6 +41,16 @@ def solve_cholesky(chol: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     if info != 0:
         raise ValueError(f"LAPACK potrs: illegal value in argument {-info}")
     return out
+
+
+def inverse_from_cholesky(chol: np.ndarray) -> np.ndarray:
+    """`(L L^T)^-1` (both triangles) for the lower Cholesky factor `L`."""
+    inv, info = lapack.dpotri(chol, lower=1)
+    if info != 0:
+        raise ValueError(f"LAPACK potri failed (info {info})")
+    inv = np.tril(inv)  # potri fills only the lower triangle
+    inv += np.tril(inv, -1).T
+    return inv
 
 
 def solve_lower(chol: np.ndarray, rhs: np.ndarray, trans: int = 0) -> np.ndarray:
