@@ -130,7 +130,7 @@ def _extend(bench: Any, run: RunDir, config: dict[str, Any]) -> None:
     problems = bench.extension_problems(run.read_config(), config)
     if problems:
         raise InputDataError(f"the run in {run.path} cannot be extended: {'; '.join(problems)}")
-    run.extend(config, budget_key=bench.budget_key, may_differ=bench.budget_relative,
+    run.extend(config, budget_key=bench.budget_field, may_differ=bench.budget_relative,
                upgrade=bench.config_class.upgrade)
 
 
@@ -175,8 +175,8 @@ def plan(specs: list[RunSpec], resume: bool) -> tuple[list[RunSpec], list[dict[s
             todo.append(spec)
             continue
         if diff:
-            hint = (" (or --extend, to lengthen it)" if bench.budget_key is not None
-                    and [k for k, _, _ in diff] == [bench.budget_key] else "")
+            hint = (" (or --extend, to lengthen it)" if bench.extendable
+                    and [k for k, _, _ in diff] == [bench.budget_field] else "")
             raise InputDataError(
                 f"`{run.config_path}` must hold this command's configuration to continue or "
                 f"skip it; differs in {describe_diff(diff)}: choose another --out or "

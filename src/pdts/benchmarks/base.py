@@ -93,13 +93,12 @@ class Benchmark(ABC):
                          "help": f"setting of the {method!r} sampler"})
         return rows
 
-    # The config key of a run's budget, the length of its schedule in `budget_unit`s
-    # (`pdts status` reads it off a stored config to say how far an unfinished run has got)
+    # The config key of a run's budget, the length of its schedule (`pdts status` reads it off a
+    # stored config to say how far an unfinished run has got; `pdts grid --extend` grows it)
     budget_field: str = "iterations"
-    # The config key of the budget, for benchmarks whose stored runs can be lengthened
-    # (`pdts grid --extend`); None: they cannot. A benchmark sets it only once
-    # `budget_derived` names everything it resolves from the budget.
-    budget_key: str | None = None
+    # Whether stored runs can be lengthened (`pdts grid --extend`). A benchmark sets it only
+    # once `budget_derived` names everything it resolves from the budget.
+    extendable: bool = False
     # dotted keys of settings that only feed `budget_derived` values: an extension may change
     # them as long as those values stay (e.g. halve a warm-up fraction as the budget doubles)
     budget_relative: tuple[str, ...] = ()
@@ -113,13 +112,13 @@ class Benchmark(ABC):
         """Why the run stored as `stored` cannot be lengthened into a run of `config` ([] when
         it can). Extending is as good as resuming (a resumed run's episodes restart on fresh
         envs, see the experiment's `load_state_dict`) only when the run so far is what the
-        longer run would have done: the configs may differ only in `budget_key` and
+        longer run would have done: the configs may differ only in `budget_field` and
         `budget_relative` settings, the budget must grow, and every `budget_derived` value
         must stay."""
-        if self.budget_key is None:
+        if not self.extendable:
             return [f"{self.name} runs cannot be extended (its budget decides more than when "
                     "to stop, and it does not say what)"]
-        key = self.budget_key
+        key = self.budget_field
         upgraded = self.config_class.upgrade(stored)
         others, grows = budget_change(upgraded, config, key, tuple(self.budget_relative))
         if others:

@@ -164,7 +164,8 @@ class DRBenchmark(Benchmark):
             "sampler": sampler,
         }
 
-    budget_key = budget_field = "total_steps"
+    budget_field = "total_steps"
+    extendable = True
     budget_relative = ("warmup_fraction", "td3.buffer_size")
 
     def budget_derived(self, config: RunConfig) -> dict[str, Any]:
