@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates every sinusoid figure in docs/results/sinusoid.md (2-core machine: about 1 h, plus about 2 h for defaults-full).
-# Usage: bash benchmarks/sinusoid.sh [main|gamma|gamma-full|pool|defaults|defaults-full|report]...
-#   (default: all, in order)
+# Usage: bash benchmarks/sinusoid.sh [main|gamma|gamma-full|pool|defaults|defaults-full|seeds15|report]...
+#   (default: all but seeds15, in order; seeds15 is the 15-seed check of the default against
+#   cheaper settings, about 1.5 h)
 # Interrupted? Run it again: --resume continues unfinished runs and skips finished ones.
 set -euo pipefail
 OUT=${OUT:-runs}
@@ -36,10 +37,21 @@ for step in $steps; do
         --out "$OUT/sinusoid-defaults-min1" --resume
       pdts grid sinusoid --methods pdts --seeds 0 1 2 --set objective=sum --set gamma=2 \
         --out "$OUT/sinusoid-defaults-sum2" --resume ;;
+    seeds15)  # 15 seeds of ERM, the default PDTS and the cheaper settings that meet the speed
+              # target (docs/results/sinusoid.md, fourteenth session)
+      all=(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14)
+      pdts grid sinusoid --methods erm pdts --seeds "${all[@]}" --out "$OUT/sin-more" --resume
+      pdts grid sinusoid --methods pdts --seeds "${all[@]}" --set pool_ratio=32 \
+        --set 'risk_model_settings={"fit_steps": 10, "num_features": 96}' --tag=-cheap --out "$OUT/sin-more" --resume
+      pdts grid sinusoid --methods pdts --seeds "${all[@]}" --set pool_ratio=32 --set random_fraction=0.0625 \
+        --set 'risk_model_settings={"fit_steps": 10, "num_features": 96}' --tag=-cheap-rf1 --out "$OUT/sin-more" --resume
+      pdts grid sinusoid --methods pdts --seeds 0 1 2 5 10 13 --set pool_ratio=32 --set random_fraction=0.25 \
+        --set 'risk_model_settings={"fit_steps": 10, "num_features": 96}' --tag=-cheap-rf25 --out "$OUT/sin-more" --resume ;;
     report)
       for d in main gamma gamma-full pool defaults-5000 rank defaults-main mpts-default defaults-min1 defaults-sum2; do
         if [ -d "$OUT/sinusoid-$d" ]; then pdts report "$OUT/sinusoid-$d" > /dev/null; fi
-      done ;;
-    *) echo "unknown step $step (main|gamma|gamma-full|pool|defaults|defaults-full|report)"; exit 2 ;;
+      done
+      if [ -d "$OUT/sin-more" ]; then pdts report "$OUT/sin-more" --no-plots > /dev/null; fi ;;
+    *) echo "unknown step $step (main|gamma|gamma-full|pool|defaults|defaults-full|seeds15|report)"; exit 2 ;;
   esac
 done
