@@ -51,6 +51,23 @@ def test_a_whole_section_is_not_an_override_and_the_error_says_how_to_set_it():
     assert config["sampler"]["gamma"] == 1.0
 
 
+@pytest.mark.parametrize("key", ["sampler.risk_model_settings.fit_steps",
+                                 "risk_model_settings.fit_steps"])
+def test_a_sampler_setting_s_sub_setting_is_set_key_by_key(key):
+    bench = get_benchmark("sinusoid")
+    config = bench.resolve("pdts", 0, overrides={key: 10, "risk_model_settings.num_features": 96})
+    assert config["sampler"]["risk_model_settings"] == {"fit_steps": 10, "num_features": 96}
+
+
+def test_a_bad_sub_setting_is_named_by_the_model_before_anything_is_written(tmp_path, capsys):
+    argv = ["run", "sinusoid", "--method", "pdts", "--out", str(tmp_path), "--quiet",
+            "--set", "risk_model_settings.fit_stpes=10"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "fit_stpes" in err and "fit_steps" in err  # the bad key and the allowed ones
+    assert not any(tmp_path.iterdir())
+
+
 class PoolOf8(PDTS):
     """PDTS with a different library default, as if the library's defaults had moved."""
 

@@ -155,8 +155,8 @@ def _apply_overrides(config: dict[str, Any], overrides: dict[str, Any], method: 
         if key in _IDENTITY:
             raise InputDataError(f"`{key}` is set by its own argument, not by an override")
         path = key.split(".")
-        if len(path) == 1 and path[0] not in config and path[0] in sampler_keys:
-            path = ["sampler", path[0]]  # shortcut: `--set gamma=2`
+        if path[0] not in config and path[0] in sampler_keys:
+            path = ["sampler", *path]  # shortcut: `--set gamma=2`, `risk_model_settings.x=1`
         target = config
         for depth, part in enumerate(path[:-1]):
             if (depth == 1 and path[0] == "sampler" and part in sampler_keys
@@ -165,14 +165,17 @@ def _apply_overrides(config: dict[str, Any], overrides: dict[str, Any], method: 
             if not isinstance(target.get(part), dict):
                 raise UnknownNameError(f"override `{key}`: `{part}` is not a config section")
             target = target[part]
-        known = sampler_keys if path[:-1] == ["sampler"] else target
+        # a sampler setting's own sub-settings (`sampler.risk_model_settings.fit_steps`) are
+        # the sampler's to check: building it in `resolve` names the bad key
+        known = (sampler_keys if path[:-1] == ["sampler"] else
+                 None if path[0] == "sampler" and len(path) > 2 else target)
         if isinstance(target.get(path[-1]), dict):
             raise InputDataError(
                 f"override `{key}` names a config section, which is set key by key: "
                 f"`--set {key}.KEY=VALUE` (keys: {sorted(target[path[-1]]) or 'none yet'})"
                 + ("; a sampler setting also takes the shortcut `--set KEY=VALUE`"
                    if path == ["sampler"] else ""))
-        if path[-1] not in known:
+        if known is not None and path[-1] not in known:
             raise UnknownNameError(
                 f"override `{key}` must name a config key or a {method!r} setting among "
                 f"{sorted(set(config) | set(sampler_keys))}; got unknown {key!r}"

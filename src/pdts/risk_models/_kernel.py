@@ -70,7 +70,7 @@ def _objective_grad(theta: np.ndarray, diff2: np.ndarray, y: np.ndarray, scale: 
 
     `d nll / d theta = tr((K^-1 - alpha alpha^T) dK/dtheta) / 2`. `diff2` holds the squared
     differences one `n^2` row per input, so the kernel's exponent and each lengthscale's trace
-    are one matrix-vector product each, and `K^-1` comes from `potri`: 2.3x faster than an
+    are one matrix-vector product each, and `K^-1` comes from `potri`: 1.5-2.2x faster than an
     `n x n x d` array reduced over its short last axis and an inverse by two triangular solves
     (docs/benchmarks.md, fourteenth session); the two round differently, by about 1e-15 of the
     fitted values. `base` is an `n x n` buffer.
