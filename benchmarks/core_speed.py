@@ -225,8 +225,10 @@ def print_rows(rows: list[tuple]) -> None:
 def sinusoid_ratio(iterations: int, repeats: int, pdts_sets: Sequence[str] = ()
                    ) -> tuple[str, float, str, str]:
     """Whole default-preset sinusoid runs of ERM and PDTS (with `pdts_sets` as `--set`s),
-    interleaved; ratio of best totals."""
-    best: dict[str, float] = {}
+    interleaved; ratio of best totals, and the spread of the ratios of the interleaved pairs
+    (run r of PDTS over run r of ERM): on this machine one best-of-3 moves by about 0.1
+    between measurements minutes apart, so a ratio near the target needs its spread beside it."""
+    totals: dict[str, list[float]] = {"erm": [], "pdts": []}
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeats):
             for method in ("erm", "pdts"):
@@ -237,13 +239,17 @@ def sinusoid_ratio(iterations: int, repeats: int, pdts_sets: Sequence[str] = ()
                                 "--set", f"iterations={iterations}", *extra], check=True,
                                stdout=subprocess.DEVNULL)
                 timing = json.loads((run_dir / "result.json").read_text())["timing"]
-                total = timing["train_s"] + timing["eval_s"] + timing.get("checkpoint_s", 0.0)
-                best[method] = min(best.get(method, float("inf")), total)
+                totals[method].append(timing["train_s"] + timing["eval_s"]
+                                      + timing.get("checkpoint_s", 0.0))
+    best = {method: min(values) for method, values in totals.items()}
     ratio = best["pdts"] / best["erm"]
+    pairs = sorted(p / e for p, e in zip(totals["pdts"], totals["erm"]))
     verdict = "<= x1.25 " + ("(met)" if ratio <= 1.25 else "(MISSED)")
     label = f"PDTS ({', '.join(pdts_sets)})" if pdts_sets else "PDTS"
+    spread = (f"; pair ratios x{pairs[0]:.3f} / x{float(np.median(pairs)):.3f} / x{pairs[-1]:.3f}"
+              " (min / median / max)" if len(pairs) > 1 else "")
     return (f"sinusoid run, {iterations} iterations: {label} / ERM total time", ratio, verdict,
-            f"ERM {best['erm']:.1f} s, PDTS {best['pdts']:.1f} s")
+            f"ERM {best['erm']:.1f} s, PDTS {best['pdts']:.1f} s (best of {repeats}){spread}")
 
 
 if __name__ == "__main__":
