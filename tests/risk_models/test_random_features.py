@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from pdts.risk_models._kernel import (
-    MIN_NOISE, Hyper, _objective_grad, fit_hyper, neg_log_posterior,
+    MIN_NOISE, Hyper, _objective_grad, _prior, fit_hyper, neg_log_posterior, squared_differences,
 )
 from pdts.risk_models.random_features import RandomFeatureModel
 
@@ -68,9 +68,8 @@ def test_the_refit_gradient_is_the_objective_s_derivative(dim):
         hyper = Hyper(values[:dim], float(values[dim]), float(values[dim + 1]) + MIN_NOISE)
         return neg_log_posterior(x, y, hyper, noise_scale=scale)
 
-    cols = np.ascontiguousarray(x.T)
-    diff2 = ((cols[:, :, None] - cols[:, None, :]) ** 2).reshape(dim, n * n)
-    grad = _objective_grad(theta, diff2, y, scale, np.empty((n, n)))
+    grad = _objective_grad(theta, squared_differences(x), y, scale, np.empty((n, n)),
+                           _prior(dim))
     h = 1e-6
     numeric = [(objective(theta + h * e) - objective(theta - h * e)) / (2 * h)
                for e in np.eye(dim + 2)]

@@ -63,8 +63,16 @@ def _prior(dim: int) -> tuple[np.ndarray, np.ndarray]:
     return centre, spread
 
 
+def squared_differences(x: np.ndarray) -> np.ndarray:
+    """`d x n^2`: row k holds `(x_ik - x_jk)^2` for every pair `(i, j)`, row-major."""
+    n, d = x.shape
+    cols = np.ascontiguousarray(x.T)
+    return ((cols[:, :, None] - cols[:, None, :]) ** 2).reshape(d, n * n)
+
+
 def _objective_grad(theta: np.ndarray, diff2: np.ndarray, y: np.ndarray, scale: np.ndarray,
-                    base: np.ndarray) -> np.ndarray | None:
+                    base: np.ndarray, prior: tuple[np.ndarray, np.ndarray]
+                    ) -> np.ndarray | None:
     """Gradient of `neg_log_posterior` in the log-parameters `theta`, or None where the kernel
     matrix is not positive definite.
 
@@ -73,7 +81,8 @@ def _objective_grad(theta: np.ndarray, diff2: np.ndarray, y: np.ndarray, scale: 
     are one matrix-vector product each, and `K^-1` comes from `potri`: 1.5-2.2x faster than an
     `n x n x d` array reduced over its short last axis and an inverse by two triangular solves
     (docs/benchmarks.md, fourteenth session); the two round differently, by about 1e-15 of the
-    fitted values. `base` is an `n x n` buffer.
+    fitted values. `diff2` is `squared_differences(x)`, `base` an `n x n` buffer and `prior`
+    `_prior(d)`, all made once per refit.
     """
     d, n = len(theta) - 2, len(y)
     ls, outputscale, noise = np.exp(theta[:d]), math.exp(theta[d]), math.exp(theta[d + 1])
@@ -93,7 +102,7 @@ def _objective_grad(theta: np.ndarray, diff2: np.ndarray, y: np.ndarray, scale: 
     grad[:d] = (0.5 / ls**2) * (diff2 @ wb.reshape(n * n))  # dK/dlog ls_k = K * diff2_k / ls_k^2
     grad[d] = 0.5 * wb.sum()
     grad[d + 1] = 0.5 * float(np.diag(w) @ (noise * scale))
-    centre, spread = _prior(d)
+    centre, spread = prior
     return grad / n + (theta - centre) / spread**2 / n
 
 
@@ -109,14 +118,13 @@ def fit_hyper(x: np.ndarray, y: np.ndarray, start: Hyper, *, noise_scale: np.nda
     scale = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=np.float64)
     theta = np.array([*np.log(start.lengthscale), math.log(start.outputscale),
                       math.log(max(start.noise, MIN_NOISE))])
-    cols = np.ascontiguousarray(x.T)
-    diff2 = ((cols[:, :, None] - cols[:, None, :]) ** 2).reshape(d, n * n)
+    diff2, prior = squared_differences(x), _prior(d)
     low = np.array([math.log(0.01)] * d + [math.log(1e-3)] * 2)
     high = np.array([math.log(10.0)] * d + [math.log(1e2)] * 2)
     m1, m2 = np.zeros_like(theta), np.zeros_like(theta)
     base = np.empty((n, n))
     for step in range(1, steps + 1):
-        grad = _objective_grad(theta, diff2, y, scale, base)
+        grad = _objective_grad(theta, diff2, y, scale, base, prior)
         if grad is None:
             break
         m1 = 0.9 * m1 + 0.1 * grad
