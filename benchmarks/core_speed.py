@@ -1,9 +1,10 @@
 """Speed of the core on this machine: selection, risk-model updates, scoring, whole runs.
 
 Run: python benchmarks/core_speed.py [--quick] [--sinusoid-iterations N] [--pool-only]
-[--sinusoid-parts] [--ratio-only [--pdts-set KEY=VALUE ...]] (prints a markdown table; one
-torch thread). `--ratio-only` runs just the side-by-side sinusoid row, with `--pdts-set`s for
-the PDTS side. `--pool-only` times just the
+[--sinusoid-parts] [--in-loop] [--ratio-only] [--pdts-set KEY=VALUE ...] (prints a markdown
+table; one torch thread). `--ratio-only` runs just the side-by-side sinusoid row, with
+`--pdts-set`s for the PDTS side; `--in-loop` what the sampler's step costs inside the
+sinusoid's training loop against outside it. `--pool-only` times just the
 10^6-pool rows, split into scoring and selection: run it under `PYTHONPATH=<another
 checkout>/src` too, interleaved, to compare two versions of the library side by side.
 `--sinusoid-parts` times the default PDTS sampler's parts on the sinusoid's task space (B = 16,
@@ -58,6 +59,9 @@ def main() -> None:
     parser.add_argument("--pdts-set", action="append", default=[], metavar="KEY=VALUE",
                         help="a `--set` for the PDTS side of the sinusoid ratio (repeatable), "
                              "e.g. pool_ratio=16: what a non-default setting would cost")
+    parser.add_argument("--in-loop", action="store_true",
+                        help="only the PDTS sampler step's cost inside the sinusoid's training "
+                             "loop against outside it (with --pdts-set)")
     parser.add_argument("--sinusoid-parts", action="store_true",
                         help="only the default PDTS sampler's parts on the sinusoid's space")
     args = parser.parse_args()
@@ -69,6 +73,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     reps = 3 if args.quick else 20
     rows = []
+    if args.in_loop:
+        print_rows(sinusoid_in_loop(args.pdts_set))
+        return
     if args.ratio_only:
         print_rows([sinusoid_ratio(args.sinusoid_iterations, args.repeats, args.pdts_set)])
         return
@@ -220,6 +227,67 @@ def print_rows(rows: list[tuple]) -> None:
         verdict = "" if target is None else f"< {target * 1e3:g} ms " + (
             "(met)" if t < target else "(MISSED)")
         print(f"| {label} | {t * 1e3:.3f} ms | {verdict} | {note} |")
+
+
+def sinusoid_in_loop(pdts_sets: Sequence[str] = (), turns: int = 100, per_turn: int = 10
+                     ) -> list[tuple]:
+    """What the default PDTS sampler's step costs inside a training loop, against outside one.
+
+    A default-preset ERM sinusoid experiment (built as `pdts run` builds it) and a default PDTS
+    sampler on the sinusoid's space (synthetic risks, warmed up 300 steps), in one process, in
+    three kinds of turn that rotate `turns` times (`per_turn` iterations each, so that all three
+    meet the same machine state): the learner's step alone, the sampler's step then the
+    learner's (as in a PDTS run), and the sampler's step alone. The sampler's code and data
+    evict the learner's from the caches and the other way round, so a step costs more in the
+    loop than `--sinusoid-parts` measures; the first two rows say by how much."""
+    from pdts.benchmarks.base import parse_value
+    from pdts.benchmarks.registry import get_benchmark
+    from pdts.benchmarks.sinusoid import SINUSOID_SPACE
+    bench = get_benchmark("sinusoid")
+    config = bench.config_class.from_dict(bench.resolve("erm", 0, overrides={"iterations": 10**9}))
+    exp = bench.experiment(config)
+    settings = {k: parse_value(v) for k, _, v in (kv.partition("=") for kv in pdts_sets)}
+    sampler = pdts.make_sampler("pdts", SINUSOID_SPACE, batch_size=config.batch_size, seed=0,
+                                **settings)
+    rng = np.random.default_rng(0)
+
+    def sampler_step() -> None:
+        tasks = sampler.sample()
+        sampler.update(tasks, np.sin(tasks).sum(1) + 0.1 * rng.normal(size=len(tasks)))
+
+    def learner_step() -> None:
+        exp.train(exp.iteration + 1)
+
+    exp.train(100)
+    for _ in range(300):
+        sampler_step()
+    kinds = ("learner alone", "sampler then learner", "sampler alone")
+    spent = {kind: [0.0, 0.0] for kind in kinds}  # (sampler, learner) seconds
+    for turn in range(turns * len(kinds)):
+        kind = kinds[turn % len(kinds)]
+        for _ in range(per_turn):
+            if kind != "learner alone":
+                start = time.perf_counter()
+                sampler_step()
+                spent[kind][0] += time.perf_counter() - start
+            if kind != "sampler alone":
+                start = time.perf_counter()
+                learner_step()
+                spent[kind][1] += time.perf_counter() - start
+    exp.close()
+    n = turns * per_turn
+    alone_s, alone_l = spent["sampler alone"][0] / n, spent["learner alone"][1] / n
+    loop_s, loop_l = (v / n for v in spent["sampler then learner"])
+    label = f" ({', '.join(pdts_sets)})" if pdts_sets else ""
+    note = f"{n} iterations each, turns of {per_turn} rotated; pdts at {_code()}"
+    return [("sinusoid: ERM learner step alone", alone_l, None, note),
+            (f"sinusoid: PDTS{label} sampler step alone", alone_s, None, ""),
+            (f"sinusoid: in the loop, PDTS{label} sampler step", loop_s, None, ""),
+            ("sinusoid: in the loop, the learner step after it", loop_l, None,
+             f"+{(loop_l - alone_l) * 1e3:.3f} ms"),
+            (f"sinusoid: PDTS{label}'s cost per iteration in the loop / alone",
+             loop_s + loop_l - alone_l, None,
+             f"x{(loop_s + loop_l - alone_l) / alone_s:.2f} of its step alone")]
 
 
 def sinusoid_ratio(iterations: int, repeats: int, pdts_sets: Sequence[str] = ()
