@@ -16,11 +16,11 @@ def test_diversity_defaults_are_rank_scores_min_distance_and_gamma_half_on_boxes
 
 
 @pytest.mark.parametrize("name", ["pdts", "mpts+d"])
-def test_finite_pools_with_features_default_to_a_quarter(name):
+def test_finite_pools_with_features_default_to_no_distance_term(name):
     features = np.random.default_rng(0).random((50, 3))
     for space in (pdts.IndexedSpace(50, features=features), pdts.FiniteSpace(features)):
         sampler = pdts.make_sampler(name, space, batch_size=4, seed=0)
-        assert sampler.selector.gamma == FINITE_POOL_GAMMA == 0.25
+        assert sampler.selector.gamma == FINITE_POOL_GAMMA == 0.0
         assert pdts.make_sampler(name, space, batch_size=4, seed=0,
                                  gamma=0.5).selector.gamma == 0.5
 

@@ -51,9 +51,12 @@ class PerItemModel(RiskModel):
 
     Args:
         dim: feature columns `d` of every row.
-        half_life: evaluations after which an observation counts half (default 1000: about 60
-            updates of a batch of 16; long enough for the feature prior to see hundreds of
-            evaluations, short enough to follow a learner whose risks halve in that time).
+        half_life: evaluations after which an observation counts half (default 2000: about
+            125 updates of a batch of 16. On the landscape suite's `items` family, where each
+            item's own risk falls as it is trained on, 2000 beat 1000 at 200 and 1000 updates
+            (-34.2 / -32.3 % against ERM, against -29.3 / -29.9 %, B = 16) and was level on the
+            pool families; `item_decay` already discounts an item's own repeats, so the
+            half-life only has to follow the drift of risks the learner has not touched).
         item_decay: when an item is evaluated again, its earlier evaluations' weight is
             multiplied by this (in [0, 1]; 1: repeats are averaged, only `half_life` forgets;
             0: an item's latest evaluation alone is its own estimate). Default 0.5: on the
@@ -84,7 +87,7 @@ class PerItemModel(RiskModel):
     name = "per_item"
 
     def __init__(
-        self, dim: int, *, half_life: float = 1000.0, item_decay: float = 0.5,
+        self, dim: int, *, half_life: float = 2000.0, item_decay: float = 0.5,
         features: str = "linear",
         num_features: int = 64, lengthscale: float = 0.25, weight_prior_std: float = 1.0,
         noise_prior: float = 0.5, noise_floor: float = 0.05, residual_floor: float = 0.05,

@@ -193,13 +193,14 @@ class MPTS(ModelBasedSampler):
 # well there but gave up a third of the gain on the landscape suite (docs/results/sinusoid.md,
 # docs/results/landscapes.md)
 DEFAULT_GAMMA = 0.5
-# finite pools (rows or ids with features) default to half that: their default risk model is
-# per-item, whose posteriors do not follow the feature geometry the distance term spreads over;
-# on the landscape suite's pool family 0.25 beat 0.5 at 50, 200 and 1000 updates (-20.5 / -30.3
-# / -25.5 % against ERM, against -11.8 / -25.0 / -21.4 %), and on the simulated prompt pool it
-# changed nothing beyond noise (docs/results/landscapes.md). Boxes keep 0.5: the sinusoid rules
-# out 0.25 there.
-FINITE_POOL_GAMMA = 0.25
+# finite pools (rows or ids, with features or without) default to no distance term: their
+# default risk model is per-item, whose posteriors do not follow the feature geometry the
+# distance term spreads over. On the landscape suite's pool family (random-feature prior) gamma
+# 0 beat 0.25 at every budget and batch size (B = 16: -28.7 / -32.3 / -27.5 % against ERM at 50 /
+# 200 / 1000 updates, against -25.2 / -30.0 / -25.2 %; B = 8 at 50 updates -23.5 against -10.7 %;
+# docs/results/landscapes.md, fifteenth session); gamma 0.5 had lost to 0.25 there before. Boxes
+# keep 0.5: the sinusoid rules out 0.25 there.
+FINITE_POOL_GAMMA = 0.0
 DEFAULT_OBJECTIVE = "min"
 
 
@@ -222,8 +223,9 @@ def default_gamma(space: TaskSpace, gamma: float | None, default: float = DEFAUL
 
 
 def diversity_gamma(space: TaskSpace, gamma: float | None) -> float:
-    """PDTS's (and MPTS+D's) gamma: `gamma`, or 0 for ids without features, `FINITE_POOL_GAMMA`
-    for other finite pools, `DEFAULT_GAMMA` for boxes."""
+    """PDTS's (and MPTS+D's) gamma: `gamma`, or `FINITE_POOL_GAMMA` (0) for finite pools, with
+    features or without, `DEFAULT_GAMMA` for boxes. With gamma 0 the greedy takes the top `B`
+    of the posterior draw, so MPTS+D on a finite pool is MPTS unless `gamma` is given."""
     return default_gamma(space, gamma,
                          FINITE_POOL_GAMMA if is_finite_pool(space) else DEFAULT_GAMMA)
 
@@ -238,8 +240,9 @@ class PDTS(ModelBasedSampler):
     gamma = 0.5, so the balance between "hard" and "diverse" is the same for every risk model and
     label scale (docs/results/sinusoid.md, landscapes.md). The nearest-pick distance spreads a
     batch over the hard region instead of pinning it to its extremes, as the sum of distances
-    does. Finite pools with features get gamma = 0.25 (`diversity_gamma`), ids without features
-    gamma = 0: they have no geometry. The authors' own
+    does. Finite pools get gamma = 0 (`diversity_gamma`): one posterior per item, whose draws
+    are not smooth in the features, and the landscape suite's pool families gain more from the
+    draw's top B than from spreading it. The authors' own
     selections are `objective="sum", score_transform="none", gamma=1` with raw distances
     (sinusoid) and `objective="min", score_transform="none"` (DR).
     """
