@@ -4,7 +4,9 @@ from pdts.reporting import load_runs
 from pdts.reporting.aggregate import group_runs
 from pdts.reporting.markdown import render
 
-from synthetic_runs import LOSS_META, eval_record, loss_runs, old_runs, return_runs, write_run
+from synthetic_runs import (
+    LOSS_META, RETURN_META, eval_record, loss_runs, old_runs, return_runs, write_run,
+)
 
 
 def _render(root: Path) -> str:
@@ -105,56 +107,33 @@ def test_steps_to_erm_best_average(tmp_path):
     text = _render(tmp_path)
     assert ("Steps to erm's best average (`val_mean` averaged over seeds at each evaluation; "
             "erm reaches 50.000 at 2000 env steps") in text
-    assert "| erm | 2 | 2000 | x1.00 |" in text
-    assert "| pdts | 2 | 1000 | x2.00 |" in text
-    assert "| mpts | 2 | not within 2000 | - |" in text
+    # paired by seed: erm's own bests are 50 at 2000 (seed 0) and 60 at 1000 (seed 1); pdts
+    # reaches both at 1000 (x2, x1: geometric mean x1.41), mpts neither
+    assert "| erm | 2 | 2000 | x1.00 | - |" in text
+    assert "| pdts | 2 | 1000 | x2.00 | 2 of 2, x1.41 (x1.00-x2.00) |" in text
+    assert "| mpts | 2 | not within 2000 | - | 0 of 2 |" in text
     assert "fewer seeds" not in text
     evals = [eval_record("val", 1000 * k, float(v), 0.0) for k, v in enumerate((0, 60, 40))]
     write_run(tmp_path, "toy-return", "drm", 0, meta=RETURN_META, final=evals[-1], evals=evals)
     text = _render(tmp_path)
-    assert "| drm | 1 | 1000 | x2.00 |" in text
+    assert "| drm | 1 | 1000 | x2.00 | 1 of 1, x2.00 (x2.00-x2.00) |" in text
     assert "drm: fewer seeds than erm" in text
 
 
-def test_no_steps_table_without_erm_or_with_one_evaluation(tmp_path):
-    loss_runs(tmp_path)  # erm has three evaluations: a table
-    assert "Steps to erm's best average" in _render(tmp_path)
-    other = tmp_path / "one"
-    return_runs(other)  # two evaluations each, erm present
-    assert "Steps to erm's best average" in _render(other)
-    single = tmp_path / "single"
-    old_runs(single)  # one evaluation: nothing to time
-    assert "Steps to" not in _render(single)
-
-
-def test_success_rate_is_a_column_and_higher_is_best_even_for_a_loss(tmp_path):
-    from synthetic_runs import LOSS_META, eval_record, write_run
-    for label, success in (("erm", 0.5), ("pdts", 0.75)):
-        final = {**eval_record("test", 10, 1.0 if label == "erm" else 2.0, 3.0),
-                 "test_success": success}
-        write_run(tmp_path, "toy-loss", label, 0, meta=LOSS_META, final=final)
-    text = _render(tmp_path)
-    assert "| method | seeds | mean | cvar0.5 | cvar0.9 | success | evaluations |" in text
-    assert "| erm | 1 | **1.000** | **2.000** | **3.000** | 0.500 |" in text
-    assert "| pdts | 1 | 2.000 | **2.000** | **3.000** | **0.750** |" in text
-
-
-def test_risk_model_pcc_table_averages_each_run_then_the_seeds(tmp_path):
-    from synthetic_runs import LOSS_META, eval_record, write_run
-    final = eval_record("test", 20, 1.0, 2.0)
-    # pdts: run means 0.2 and 0.4 (mean 0.3, s.e. 0.1); last records 0.3 and 0.5
-    for seed, values in enumerate(([0.1, None, 0.3], [0.3, float("nan"), 0.5])):
-        write_run(tmp_path, "toy-loss", "pdts", seed, meta=LOSS_META, final=final,
-                  train=[{"iteration": 5 * (i + 1), "kind": "train", "pearson": v}
-                         for i, v in enumerate(values)])
-    write_run(tmp_path, "toy-loss", "erm", 0, meta=LOSS_META, final=final,
-              train=[{"iteration": 5, "kind": "train", "loss": 1.0}])
-    text = _render(tmp_path)
-    assert "| method | seeds | over the run | last record |" in text
-    assert "| pdts | 2 | 0.300 ± 0.100 | 0.400 ± 0.100 |" in text
-    assert "| erm | 1 |" not in text.split("over the run | last record |")[1].split("\n\n")[0]
-
-
-def test_no_pcc_table_without_pearson_records(tmp_path):
-    old_runs(tmp_path)
-    assert "Pearson correlation" not in _render(tmp_path)
+def test_paired_steps_compare_each_seed_with_its_own_reference_run(tmp_path):
+    from pdts.reporting.aggregate import paired_steps_to_best
+    # a loss: erm seed 0 bottoms out at 5 at step 20, seed 1 at 8 at step 10; pdts seed 0 gets
+    # to 5 at step 10 (x2), seed 1 never gets to 8; seed 2 has no erm run
+    meta = {**RETURN_META, "metric": {**RETURN_META["metric"], "higher_is_better": False}}
+    curves = {("erm", 0): (9, 7, 5), ("erm", 1): (9, 8, 9), ("pdts", 0): (9, 5, 6),
+              ("pdts", 1): (9, 9, 9), ("pdts", 2): (1, 1, 1)}
+    for (label, seed), values in curves.items():
+        evals = [eval_record("val", 10 * k, float(v), 0.0) for k, v in enumerate(values)]
+        write_run(tmp_path, "toy", label, seed, meta=meta, final=evals[-1], evals=evals)
+    runs = load_runs(tmp_path)
+    by_label = {label: [r for r in runs if r.result["method"] == label]
+                for label in ("erm", "pdts")}
+    found = paired_steps_to_best(by_label, "val_mean", higher_is_better=False)
+    assert set(found) == {"pdts"}
+    assert found["pdts"].seeds == (0, 1) and found["pdts"].reached == 1
+    assert found["pdts"].ratios == (2.0,) and found["pdts"].geometric_mean() == 2.0

@@ -273,6 +273,68 @@ def steps_to_best(by_label: dict[str, list[Run]], key: str, higher_is_better: bo
                         for label, c in curves.items()})
 
 
+@dataclass(frozen=True)
+class PairedSteps:
+    """Per seed both labels ran, the reference run's own best value and when this label's run
+    of the same seed first reached it."""
+
+    seeds: tuple[int, ...]  # seeds both ran
+    reached: int  # of those, where this label's run reached the reference run's best
+    ratios: tuple[float, ...]  # reference's step / this label's, where both are past step 0
+
+    def geometric_mean(self) -> float | None:
+        """Typical speed-up: the ratios are multiplicative, so their geometric mean."""
+        return float(np.exp(np.mean(np.log(self.ratios)))) if self.ratios else None
+
+
+def _first_at(series: list[tuple[float, float]], target: float, higher: bool) -> float | None:
+    for step, value in series:
+        if (value >= target) if higher else (value <= target):
+            return float(step)
+    return None
+
+
+def paired_steps_to_best(by_label: dict[str, list[Run]], key: str, higher_is_better: bool,
+                         reference: str = "erm") -> dict[str, PairedSteps]:
+    """`steps_to_best` seed by seed: each reference run's best value of `key` on its own curve,
+    and the first evaluation at which the same seed's run of each label reaches it.
+
+    The seed-mean version compares mean curves, so one seed that jumps early moves every label's
+    step; pairing asks, on each seed, whether this label got where the reference got, and how
+    much sooner. Labels sharing no seed with `reference` are left out; so is `reference`.
+    """
+    if reference not in by_label:
+        return {}
+    best: dict[int, tuple[float, float]] = {}  # seed -> (best value, first step at it)
+    for run in by_label[reference]:
+        seed = run.result.get("seed")
+        series = run_series([run], key, "eval")
+        if isinstance(seed, int) and series and len(series[0]) >= 2:
+            values = [v for _, v in series[0]]
+            i = int(np.argmax(values) if higher_is_better else np.argmin(values))
+            best[seed] = (float(values[i]), float(series[0][i][0]))
+    found: dict[str, PairedSteps] = {}
+    for label, runs in by_label.items():
+        if label == reference:
+            continue
+        seeds, reached, ratios = [], 0, []
+        for run in runs:
+            seed = run.result.get("seed")
+            series = run_series([run], key, "eval")
+            if not (isinstance(seed, int) and seed in best and series):
+                continue
+            seeds.append(seed)
+            target, ref_at = best[seed]
+            at = _first_at(series[0], target, higher_is_better)
+            if at is not None:
+                reached += 1
+                if at > 0 and ref_at > 0:
+                    ratios.append(ref_at / at)
+        if seeds:
+            found[label] = PairedSteps(tuple(sorted(seeds)), reached, tuple(ratios))
+    return found
+
+
 def binned_curve(series: list[list[tuple[float, float]]], bins: int = 20) -> Curve:
     """Per-run means in `bins` equal bins up to the last step, then mean and s.e. over the runs
     that logged in each bin (s.e. 0 where only one did); empty bins are left out."""

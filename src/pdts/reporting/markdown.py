@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from pdts.reporting.aggregate import (
-    Cell, Groups, headline, mean_se, metric_columns, paired_differences, run_series,
-    steps_to_best, table,
+    Cell, Groups, PairedSteps, headline, mean_se, metric_columns, paired_differences,
+    paired_steps_to_best, run_series, steps_to_best, table,
 )
 from pdts.reporting.cut import span_mean
 from pdts.reporting.load import Run
@@ -218,18 +218,32 @@ def steps(by_label: dict[str, list[Run]], split: str, higher: bool, unit: str) -
              f"evaluation; {found.reference} reaches {found.target:.3f} at "
              f"{found.reference_at:g} {unit}; resolution: the evaluation interval):", "",
              f"| method | seeds | first evaluation at or past it ({unit}) | "
-             f"{found.reference}'s steps / these |", "|---|---|---|---|"]
+             f"{found.reference}'s steps / these | paired by seed: reached {found.reference}'s "
+             f"own best, {found.reference}'s steps / these (geometric mean, range) |",
+             "|---|---|---|---|---|"]
+    paired_found = paired_steps_to_best(by_label, key, higher, found.reference)
     for label in by_label:
         at, ratio = found.at[label], found.speedup(label)
         reached = f"{at:g}" if at is not None else f"not within {found.last[label]:g}"
         lines.append(f"| {label} | {len(by_label[label])} | {reached} | "
-                     f"{'-' if ratio is None else f'x{ratio:.2f}'} |")
+                     f"{'-' if ratio is None else f'x{ratio:.2f}'} | "
+                     f"{_paired_steps_cell(paired_found.get(label))} |")
     fewer = [label for label, runs in by_label.items()
              if len(runs) < len(by_label[found.reference])]
     if fewer:  # a seed-mean over fewer seeds swings further: it passes a fixed target sooner
         lines += ["", f"{', '.join(fewer)}: fewer seeds than {found.reference}, so a noisier "
                   "seed-mean curve against the reference's; compare on equal seeds."]
     return lines + [""]
+
+
+def _paired_steps_cell(found: PairedSteps | None) -> str:
+    if found is None:
+        return "-"
+    cell = f"{found.reached} of {len(found.seeds)}"
+    mean = found.geometric_mean()
+    if mean is not None:
+        cell += f", x{mean:.2f} (x{min(found.ratios):.2f}-x{max(found.ratios):.2f})"
+    return cell
 
 
 def risk_model_pcc(by_label: dict[str, list[Run]]) -> list[str]:
