@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import socket
 import stat
 import subprocess
 import sys
@@ -106,7 +107,8 @@ def test_a_second_writer_is_refused_with_the_holders_pid(tmp_path):
     first = RunDir(tmp_path / "r")
     first.start({"a": 1}, resume=False)
     with pytest.raises(RunLockedError, match=rf"`{tmp_path / 'r'}` is being written by another "
-                                             rf"writer \(pid {os.getpid()}\)"):
+                                             rf"writer \(pid {os.getpid()} on "
+                                             rf"{socket.gethostname()}\)"):
         RunDir(first.path).start({"a": 1}, resume=True)
     first.close()
     with RunDir(first.path) as second:
@@ -121,13 +123,25 @@ def test_the_lock_dies_with_a_killed_writer(tmp_path):
                             stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == "locked"
-        with pytest.raises(RunLockedError, match=rf"pid {proc.pid}\)"):
+        with pytest.raises(RunLockedError, match=rf"pid {proc.pid} on {socket.gethostname()}\)"):
             RunDir(tmp_path / "r").start({"a": 1}, resume=True)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     with RunDir(tmp_path / "r") as run:
         assert run.start({"a": 1}, resume=True) is None
+
+
+def _hide_the_kernels_lock_table(monkeypatch):
+    """As on a system without `/proc/locks`: `writer_pid` falls back to the lock file."""
+    real = Path.read_text
+
+    def no_proc_locks(path, *args, **kwargs):
+        if str(path) == "/proc/locks":
+            raise FileNotFoundError(path)
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "read_text", no_proc_locks)
 
 
 def test_writer_pid_names_the_live_writer_and_no_one_else(tmp_path, monkeypatch):
@@ -142,7 +156,7 @@ def test_writer_pid_names_the_live_writer_and_no_one_else(tmp_path, monkeypatch)
         assert proc.stdout.readline().strip() == "locked"
         assert run.writer_pid() == proc.pid
         # the probe takes no lock: a writer can still be refused only by the real one
-        with pytest.raises(RunLockedError, match=rf"pid {proc.pid}\)"):
+        with pytest.raises(RunLockedError, match=rf"pid {proc.pid} on {socket.gethostname()}\)"):
             RunDir(run.path).start({"a": 1}, resume=True)
     finally:
         proc.send_signal(signal.SIGKILL)
@@ -152,17 +166,26 @@ def test_writer_pid_names_the_live_writer_and_no_one_else(tmp_path, monkeypatch)
         mine.start({"a": 1}, resume=True)
         assert RunDir(run.path).writer_pid() == os.getpid()
         # without the kernel's lock table, the lock file's pid if that process lives
-        real = Path.read_text
-
-        def no_proc_locks(path, *args, **kwargs):
-            if str(path) == "/proc/locks":
-                raise FileNotFoundError(path)
-            return real(path, *args, **kwargs)
-
-        monkeypatch.setattr(Path, "read_text", no_proc_locks)
+        _hide_the_kernels_lock_table(monkeypatch)
         assert RunDir(run.path).writer_pid() == os.getpid()
     (run.path / ".lock").write_text(f"{proc.pid}\n")  # a dead writer's pid
     assert run.writer_pid() is None
+    assert run.lock_owner() == (proc.pid, None)  # a lock file from before machines were named
+
+
+def test_the_lock_file_names_the_writers_machine_and_a_remote_pid_is_never_taken_as_local(
+        tmp_path, monkeypatch):
+    run = RunDir(tmp_path / "r")
+    assert run.lock_owner() is None
+    with RunDir(run.path) as mine:
+        mine.start({"a": 1}, resume=False)
+        assert run.lock_owner() == (os.getpid(), socket.gethostname())
+    # a writer on another machine whose pid happens to be alive here (ours)
+    (run.path / ".lock").write_text(f"{os.getpid()} some-other-host\n")
+    _hide_the_kernels_lock_table(monkeypatch)
+    assert run.writer_pid() is None
+    (run.path / ".lock").write_text(f"{os.getpid()} {socket.gethostname()}\n")
+    assert run.writer_pid() == os.getpid()
 
 
 def test_checkpoint_is_refused_for_another_config_even_without_config_json(tmp_path):

@@ -6,7 +6,7 @@ Layout of a run directory::
     metrics.jsonl      one JSON record per logging/evaluation event, append-only
     checkpoint.pt      everything needed to continue (torch.save), replaced atomically
     result.json        final results; its presence marks the run as finished
-    .lock              holds the pid of the one process allowed to write here
+    .lock              holds the pid and machine of the one process allowed to write here
 
 Every file is written to a temporary sibling and moved into place with `os.replace`, so a crash
 leaves either the old or the new version, never half a file. A run folder has one writer at a
@@ -24,6 +24,7 @@ import io
 import json
 import os
 import pickle
+import socket
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -207,7 +208,8 @@ class RunDir:
 
         Read from the kernel's table of `flock` locks (`/proc/locks`), never by taking the lock,
         so that a probe cannot make a writer starting that instant fail; it sees writers on
-        this machine only. Where there is no such table, the pid in the lock file is reported
+        this machine only (`lock_owner` names the machine of the last writer). Where there is
+        no such table, the pid in the lock file is reported
         if that process is alive (it may be another process that reused a dead writer's pid).
         """
         try:
@@ -227,12 +229,25 @@ class RunDir:
         return None
 
     def _pid_in_lock_file(self) -> int | None:
+        owner = self.lock_owner()
+        if owner is None or owner[1] not in (None, socket.gethostname()):
+            return None  # another machine's pid says nothing about this machine's processes
         try:
-            pid = int(self.lock_path.read_text().strip())
-            os.kill(pid, 0)
-        except (OSError, ValueError):
+            os.kill(owner[0], 0)
+        except OSError:
             return None
-        return pid
+        return owner[0]
+
+    def lock_owner(self) -> tuple[int, str | None] | None:
+        """(pid, machine) of the last process that took this folder's lock, as its lock file
+        says (the machine is None for lock files written before machines were recorded), or
+        None without a readable lock file. The process may have ended since: `writer_pid` says
+        whether it still holds the lock, for a writer on this machine."""
+        try:
+            fields = self.lock_path.read_text().split()
+            return int(fields[0]), (fields[1] if len(fields) > 1 else None)
+        except (OSError, ValueError, IndexError):
+            return None
 
     # ---------------------------------------------------------------- the writer's lock
     def acquire(self) -> None:
@@ -252,15 +267,18 @@ class RunDir:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+                holder = os.read(fd, 256).decode(errors="replace").split() or ["unknown"]
                 os.close(fd)
+                where = f" on {holder[1]}" if len(holder) > 1 else ""
                 raise RunLockedError(
                     f"run folder `{self.path}` is being written by another writer (pid "
-                    f"{holder}); wait for it to end or stop it, then --resume"
+                    f"{holder[0]}{where}); wait for it to end or stop it, then --resume"
                 ) from None
         with _os_errors(self.lock_path, "write"):
             os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
+            # the machine too: on a shared file system `pdts status` elsewhere can then say
+            # whose run it is, though not whether that process is still alive
+            os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
         self._lock_fd = fd
 
     def check_writable(self) -> None:

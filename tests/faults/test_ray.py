@@ -37,7 +37,7 @@ def _kill_writer_of(run_dir, after: int, killed: list) -> threading.Thread:
         deadline = time.monotonic() + 240
         while records(run_dir) < after and time.monotonic() < deadline:
             time.sleep(0.003)
-        pid = int((run_dir / ".lock").read_text())
+        pid = int((run_dir / ".lock").read_text().split()[0])  # "pid machine"
         os.kill(pid, signal.SIGKILL)
         killed.append(pid)
 

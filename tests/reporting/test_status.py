@@ -3,6 +3,8 @@
 import json
 import os
 import shutil
+import socket
+import time
 
 import pytest
 
@@ -51,6 +53,25 @@ def test_each_state_progress_and_latest_evaluation(finished_run, tmp_path):
     assert "| pdts/seed1 | stopped | 2 / 4 (50 %) | 2 |" in table
     assert "4 run(s): 1 finished, 1 running, 1 stopped (continue those with --resume), 1 damaged" \
         in table
+
+
+def test_a_run_last_written_on_another_machine_says_which_and_how_fresh(finished_run, tmp_path):
+    root = tmp_path / "grid"
+    shutil.copytree(finished_run, root / "pdts" / "seed0")
+    run_dir = root / "pdts" / "seed0"
+    (run_dir / "result.json").unlink()  # unfinished
+    (run_dir / ".lock").write_text("4242 worker-7\n")  # its writer was on another machine
+    old = time.time() - 600
+    os.utime(run_dir / "metrics.jsonl", (old, old))
+    (status,) = collect(root)
+    assert (status.state, status.pid, status.host) == ("elsewhere", 4242, "worker-7")
+    assert 590 < status.idle_s < 700
+    table = render(root, [status])
+    assert "| pdts/seed0 | on worker-7 (pid 4242, last record 10 min ago) | 4 / 4 (100 %) |" in table
+    assert "1 last written on another machine" in table
+    # the same lock file naming this machine: a dead local writer, so stopped
+    (run_dir / ".lock").write_text(f"4242 {socket.gethostname()}\n")
+    assert collect(root)[0].state == "stopped"
 
 
 def test_curves_list_every_evaluation(finished_run):
