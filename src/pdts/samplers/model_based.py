@@ -199,7 +199,7 @@ DEFAULT_GAMMA = 0.5
 # 0 beat 0.25 at every budget and batch size (B = 16: -28.7 / -32.3 / -27.5 % against ERM at 50 /
 # 200 / 1000 updates, against -25.2 / -30.0 / -25.2 %; B = 8 at 50 updates -23.5 against -10.7 %;
 # docs/results/landscapes.md, fifteenth session); gamma 0.5 had lost to 0.25 there before. Boxes
-# keep 0.5: the sinusoid rules out 0.25 there.
+# keep 0.5: the sinusoid rules out 0.25 and 0.35 there (docs/results/sinusoid.md).
 FINITE_POOL_GAMMA = 0.0
 DEFAULT_OBJECTIVE = "min"
 
