@@ -137,3 +137,47 @@ def test_paired_steps_compare_each_seed_with_its_own_reference_run(tmp_path):
     assert set(found) == {"pdts"}
     assert found["pdts"].seeds == (0, 1) and found["pdts"].reached == 1
     assert found["pdts"].ratios == (2.0,) and found["pdts"].geometric_mean() == 2.0
+
+
+def test_no_steps_table_without_erm_or_with_one_evaluation(tmp_path):
+    loss_runs(tmp_path)  # erm has three evaluations: a table
+    assert "Steps to erm's best average" in _render(tmp_path)
+    other = tmp_path / "one"
+    return_runs(other)  # two evaluations each, erm present
+    assert "Steps to erm's best average" in _render(other)
+    single = tmp_path / "single"
+    old_runs(single)  # one evaluation: nothing to time
+    assert "Steps to" not in _render(single)
+
+
+def test_success_rate_is_a_column_and_higher_is_best_even_for_a_loss(tmp_path):
+    from synthetic_runs import LOSS_META, eval_record, write_run
+    for label, success in (("erm", 0.5), ("pdts", 0.75)):
+        final = {**eval_record("test", 10, 1.0 if label == "erm" else 2.0, 3.0),
+                 "test_success": success}
+        write_run(tmp_path, "toy-loss", label, 0, meta=LOSS_META, final=final)
+    text = _render(tmp_path)
+    assert "| method | seeds | mean | cvar0.5 | cvar0.9 | success | evaluations |" in text
+    assert "| erm | 1 | **1.000** | **2.000** | **3.000** | 0.500 |" in text
+    assert "| pdts | 1 | 2.000 | **2.000** | **3.000** | **0.750** |" in text
+
+
+def test_risk_model_pcc_table_averages_each_run_then_the_seeds(tmp_path):
+    from synthetic_runs import LOSS_META, eval_record, write_run
+    final = eval_record("test", 20, 1.0, 2.0)
+    # pdts: run means 0.2 and 0.4 (mean 0.3, s.e. 0.1); last records 0.3 and 0.5
+    for seed, values in enumerate(([0.1, None, 0.3], [0.3, float("nan"), 0.5])):
+        write_run(tmp_path, "toy-loss", "pdts", seed, meta=LOSS_META, final=final,
+                  train=[{"iteration": 5 * (i + 1), "kind": "train", "pearson": v}
+                         for i, v in enumerate(values)])
+    write_run(tmp_path, "toy-loss", "erm", 0, meta=LOSS_META, final=final,
+              train=[{"iteration": 5, "kind": "train", "loss": 1.0}])
+    text = _render(tmp_path)
+    assert "| method | seeds | over the run | last record |" in text
+    assert "| pdts | 2 | 0.300 ± 0.100 | 0.400 ± 0.100 |" in text
+    assert "| erm | 1 |" not in text.split("over the run | last record |")[1].split("\n\n")[0]
+
+
+def test_no_pcc_table_without_pearson_records(tmp_path):
+    old_runs(tmp_path)
+    assert "Pearson correlation" not in _render(tmp_path)
