@@ -61,7 +61,7 @@ def main() -> None:
                              "e.g. pool_ratio=16: what a non-default setting would cost")
     parser.add_argument("--in-loop", action="store_true",
                         help="only the PDTS sampler step's cost inside the sinusoid's training "
-                             "loop against outside it (with --pdts-set)")
+                             "loop against outside it (--pdts-set: sampler settings only)")
     parser.add_argument("--sinusoid-parts", action="store_true",
                         help="only the default PDTS sampler's parts on the sinusoid's space")
     args = parser.parse_args()
@@ -74,7 +74,11 @@ def main() -> None:
     reps = 3 if args.quick else 20
     rows = []
     if args.in_loop:
-        print_rows(sinusoid_in_loop(args.pdts_set))
+        try:
+            rows = sinusoid_in_loop(args.pdts_set)
+        except pdts.PDTSError as exc:  # a --pdts-set the sampler does not take
+            parser.error(f"--pdts-set: {exc}")
+        print_rows(rows)
         return
     if args.ratio_only:
         print_rows([sinusoid_ratio(args.sinusoid_iterations, args.repeats, args.pdts_set)])

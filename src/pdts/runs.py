@@ -177,6 +177,16 @@ def read_json(path: Path) -> Any:
         ) from exc
 
 
+def _lock_owner(text: str) -> tuple[int, str | None] | None:
+    """(pid, machine) from a lock file's text, `"pid machine"` (or `"pid"`, as written before
+    machines were recorded); None if it holds no pid."""
+    fields = text.split()
+    try:
+        return int(fields[0]), (fields[1] if len(fields) > 1 else None)
+    except (ValueError, IndexError):
+        return None
+
+
 class RunDir:
     """Reads and writes one run's files. `RunDir(path).finished` tells whether to skip it.
 
@@ -244,9 +254,8 @@ class RunDir:
         None without a readable lock file. The process may have ended since: `writer_pid` says
         whether it still holds the lock, for a writer on this machine."""
         try:
-            fields = self.lock_path.read_text().split()
-            return int(fields[0]), (fields[1] if len(fields) > 1 else None)
-        except (OSError, ValueError, IndexError):
+            return _lock_owner(self.lock_path.read_text())
+        except OSError:
             return None
 
     # ---------------------------------------------------------------- the writer's lock
@@ -267,12 +276,13 @@ class RunDir:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
-                holder = os.read(fd, 256).decode(errors="replace").split() or ["unknown"]
+                owner = _lock_owner(os.read(fd, 256).decode(errors="replace"))
                 os.close(fd)
-                where = f" on {holder[1]}" if len(holder) > 1 else ""
+                holder = "unknown" if owner is None else str(owner[0]) + (
+                    f" on {owner[1]}" if owner[1] else "")
                 raise RunLockedError(
                     f"run folder `{self.path}` is being written by another writer (pid "
-                    f"{holder[0]}{where}); wait for it to end or stop it, then --resume"
+                    f"{holder}); wait for it to end or stop it, then --resume"
                 ) from None
         with _os_errors(self.lock_path, "write"):
             os.ftruncate(fd, 0)

@@ -13,7 +13,7 @@ import math
 import re
 from collections import defaultdict
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -287,6 +287,15 @@ class PairedSteps:
         return float(np.exp(np.mean(np.log(self.ratios)))) if self.ratios else None
 
 
+def _seeded_series(runs: list[Run], key: str) -> Iterator[tuple[int, list[tuple[float, float]]]]:
+    """(seed, evaluation series of `key`) of each run with an integer seed and such records."""
+    for run in runs:
+        seed = run.result.get("seed")
+        series = run_series([run], key, "eval")
+        if isinstance(seed, int) and series:
+            yield seed, series[0]
+
+
 def _first_at(series: list[tuple[float, float]], target: float, higher: bool) -> float | None:
     for step, value in series:
         if (value >= target) if higher else (value <= target):
@@ -306,26 +315,22 @@ def paired_steps_to_best(by_label: dict[str, list[Run]], key: str, higher_is_bet
     if reference not in by_label:
         return {}
     best: dict[int, tuple[float, float]] = {}  # seed -> (best value, first step at it)
-    for run in by_label[reference]:
-        seed = run.result.get("seed")
-        series = run_series([run], key, "eval")
-        if isinstance(seed, int) and series and len(series[0]) >= 2:
-            values = [v for _, v in series[0]]
+    for seed, series in _seeded_series(by_label[reference], key):
+        if len(series) >= 2:
+            values = [v for _, v in series]
             i = int(np.argmax(values) if higher_is_better else np.argmin(values))
-            best[seed] = (float(values[i]), float(series[0][i][0]))
+            best[seed] = (float(values[i]), float(series[i][0]))
     found: dict[str, PairedSteps] = {}
     for label, runs in by_label.items():
         if label == reference:
             continue
         seeds, reached, ratios = [], 0, []
-        for run in runs:
-            seed = run.result.get("seed")
-            series = run_series([run], key, "eval")
-            if not (isinstance(seed, int) and seed in best and series):
+        for seed, series in _seeded_series(runs, key):
+            if seed not in best:
                 continue
             seeds.append(seed)
             target, ref_at = best[seed]
-            at = _first_at(series[0], target, higher_is_better)
+            at = _first_at(series, target, higher_is_better)
             if at is not None:
                 reached += 1
                 if at > 0 and ref_at > 0:

@@ -80,8 +80,8 @@ def run_status(path: str | Path) -> RunStatus:
         return RunStatus(run.path, "damaged", pid, None, None)
     state = "finished" if run.finished else ("running" if pid is not None else "stopped")
     host = idle = None
-    owner = run.lock_owner()
-    if state == "stopped" and owner is not None and owner[1] not in (None, socket.gethostname()):
+    owner = run.lock_owner() if state == "stopped" else None
+    if owner is not None and owner[1] not in (None, socket.gethostname()):
         # on a shared file system a run of another machine (a Ray worker) may be alive: say
         # whose it is and how fresh its records are, rather than calling it stopped
         state, pid, host = "elsewhere", owner[0], owner[1]
